@@ -21,7 +21,7 @@ N = 3 is the paper's triangle (path graph); N = 100, 10^4, 10^5 are ring graphs 
 :func:`vsform.engine.large_formation`; grid and random-geometric graphs are extra rows. Ensembles: B
 scenarios of 3 robots (the paper's triangle with seeded gains and initial poses), one array.
 
-Paper cases: the four Section-4 cases through :func:`vsform.simulate.simulate` (adaptive, default LSODA
+Paper cases: the four Section-4 cases through :func:`vsform.sim.integrate.simulate` (adaptive, default LSODA
 rtol = atol = 1e-9), wall time of the four in a row -- once in a fresh subprocess (cold: loading the
 compiled code included) and again in the same process (warm) -- and their largest position deviation
 from a DOP853 rtol = atol = 1e-12 solution and from the rtol = atol = 1e-10 one of the core issue.
@@ -49,7 +49,7 @@ import numpy as np
 from vsform import paper
 from vsform.engine import HAVE_NUMBA, EngineOptions, Ensemble, large_formation, run_ensemble
 from vsform.engine.fixed import initial_phase, place_signals, vc_signals
-from vsform.simulate import SolverOptions, simulate
+from vsform.sim.integrate import SolverOptions, simulate
 
 SIZES = (3, 100, 10_000, 100_000)
 STEP = 0.01

@@ -14,7 +14,7 @@ the metrics, the run files and the tables), measured in the same run:
   (default batch size), in this process (``workers=1``) and on a local pool of 2 processes;
 * one by one, engine -- the same with ``batch: 1`` (each run alone through the engine: what
   :func:`vsform.engine.run` per run costs, with the sweep's bookkeeping);
-* one by one, adaptive -- ``kind: adaptive``: :func:`vsform.simulate.simulate` per run (LSODA,
+* one by one, adaptive -- ``kind: adaptive``: :func:`vsform.sim.integrate.simulate` per run (LSODA,
   rtol = atol = 1e-9, the compiled closed loop).
 
 The one-by-one rows run the first ``--runs-alone`` samples (the same runs as the first rows of the

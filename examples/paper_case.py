@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import vsform
-from vsform.plot import index_figure, paths_figure, save_figure
+from vsform.views.plot import index_figure, paths_figure, save_figure
 
 
 def main(out: str = "example-output/paper-case", duration: float = 300.0) -> dict[str, float]:

@@ -1,4 +1,4 @@
-"""Baselines: tracking only, and the leader-follower law of Desai et al. (2001) (vsform.baselines)."""
+"""Baselines: tracking only, and the leader-follower law of Desai et al. (2001) (vsform.sim.baselines)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import triangle_dict
 
-from vsform.baselines import (
+from vsform.sim.baselines import (
     LeaderFollowerLoop,
     LeaderFollowerOverNetwork,
     desired_separation_bearing,
@@ -15,9 +15,9 @@ from vsform.baselines import (
     separation_bearing,
 )
 from vsform.errors import ScenarioError
-from vsform.scenario import scenario_from_dict
-from vsform.simulate import simulate
-from vsform.system import System
+from vsform.config.scenario import scenario_from_dict
+from vsform.sim.integrate import simulate
+from vsform.core.closed_loop import System
 
 LF = {"offset": 0.3, "k_l": 1.7, "k_psi": 1.1}
 
@@ -49,7 +49,7 @@ def test_separation_and_bearing_converge_exponentially_at_their_gains():
     np.testing.assert_allclose(ep, ep[0] * np.exp(-LF["k_psi"] * r.t)[:, None], rtol=0, atol=1e-7)
     assert np.all(np.abs(el[0]) > 0.1)  # the test starts far from the set point
     # and the shape is reached (the followers' headings are stable internal dynamics)
-    from vsform.metrics import formation_index
+    from vsform.core.metrics import formation_index
 
     index = formation_index(r)
     assert index[-1] < 1e-3 * index[0]
@@ -119,14 +119,14 @@ def test_a_delayed_leader_message_is_the_leader_of_delay_ago(rng):
 
 
 def _tracking(system, state, d):
-    from vsform.tracking_error import tracking_error
+    from vsform.core.tracking import tracking_error
 
     e = tracking_error(state[None], d.x, d.y, d.theta)[0]
     return e[:, 0] * system.gains.c_x - d.omega[0] * e[:, 1] * system.gains.c_y
 
 
 def _follower_inputs(loop, state, v_l, w_l, d):
-    from vsform.baselines import leader_follower_inputs
+    from vsform.sim.baselines import leader_follower_inputs
 
     lead, fol = np.array([0, 0]), np.array([1, 2])
     sp = desired_separation_bearing(d, lead, fol, loop.lf.offset)

@@ -19,11 +19,11 @@ from typer.testing import CliRunner
 
 from vsform import cli
 from vsform.cli import app
-from vsform.conditions import check
+from vsform.core.conditions import check
 from vsform.errors import ScenarioError
-from vsform.metrics import formation_index
+from vsform.core.metrics import formation_index
 from vsform.result import load_result
-from vsform.scenario import STARTER_YAML, load_scenario
+from vsform.config.scenario import STARTER_YAML, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 MALFORMED = sorted((ROOT / "tests" / "malformed").iterdir())
@@ -221,7 +221,7 @@ def test_interrupted_run_leaves_old_output_untouched(tmp_path, small, monkeypatc
     def interrupted(sc, *, options=None, progress=None):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(_sys.modules["vsform.simulate"], "simulate", interrupted)
+    monkeypatch.setattr(_sys.modules["vsform.sim.integrate"], "simulate", interrupted)
     res = invoke("run", small, "--out", out, "--force")
     assert res.exit_code == 130 and "interrupted" in res.output
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
@@ -229,12 +229,12 @@ def test_interrupted_run_leaves_old_output_untouched(tmp_path, small, monkeypatc
 
 
 def test_failure_while_writing_leaves_nothing(tmp_path, small, monkeypatch):
-    import vsform.plot
+    import vsform.views.plot
 
     def broken(*args, **kwargs):
         raise ScenarioError("figures: broken on purpose")
 
-    monkeypatch.setattr(vsform.plot, "standard_figures", broken)
+    monkeypatch.setattr(vsform.views.plot, "standard_figures", broken)
     res = invoke("run", small, "--out", tmp_path / "o")
     assert res.exit_code == 2 and "broken on purpose" in res.output
     assert not (tmp_path / "o").exists() and leftovers(tmp_path) == []
@@ -390,7 +390,7 @@ def test_debug_shows_the_traceback(small):
 
 
 def test_frame_indices_and_outline():
-    from vsform.animate import frame_indices, structure_outline
+    from vsform.views.animate import frame_indices, structure_outline
 
     idx = frame_indices(1001, 200)
     assert idx[0] == 0 and idx[-1] == 1000 and len(idx) == 200 and np.all(np.diff(idx) > 0)

@@ -3,8 +3,8 @@ import pytest
 from conftest import triangle, triangle_dict
 
 from vsform import paper
-from vsform.conditions import check, persistence_of_excitation
-from vsform.scenario import scenario_from_dict
+from vsform.core.conditions import check, persistence_of_excitation
+from vsform.config.scenario import scenario_from_dict
 
 
 def test_paper_cases_satisfy_theorems():

@@ -1,7 +1,7 @@
 """The fixed-step engine and the compiled closed loop, held to the reference implementation.
 
-Reference: :meth:`vsform.system.System.evaluate` (the closed loop, vectorised) and
-:func:`vsform.simulate.simulate` with tight tolerances. Speed is measured in benchmarks/bench_speed.py,
+Reference: :meth:`vsform.core.closed_loop.System.evaluate` (the closed loop, vectorised) and
+:func:`vsform.sim.integrate.simulate` with tight tolerances. Speed is measured in benchmarks/bench_speed.py,
 never asserted here.
 """
 
@@ -33,10 +33,10 @@ from vsform.engine.adaptive import FusedClosedLoop
 from vsform.engine.program import compile_program, run_program
 from vsform.errors import ScenarioError, SimulationError
 from vsform.expr import T
-from vsform.reference import UnicycleReference
-from vsform.scenario import load_scenario, scenario_from_dict
-from vsform.simulate import SolverOptions, simulate
-from vsform.system import System
+from vsform.core.reference import UnicycleReference
+from vsform.config.scenario import load_scenario, scenario_from_dict
+from vsform.sim.integrate import SolverOptions, simulate
+from vsform.core.closed_loop import System
 
 needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="the compiled path needs the extra [fast] (numba)")
 ROOT = Path(__file__).resolve().parents[1]
@@ -388,7 +388,7 @@ def test_engine_accepts_exactly_the_scenarios_simulate_runs_as_the_ideal_loop(pa
     """The engine's rule and simulate's dispatch agree: what simulate integrates as the plain closed loop
     (16)/(36) with (10)/(29), the engine accepts; anything simulate hands to the sampled-data loop or a
     baseline, the engine refuses."""
-    from vsform.realistic.loop import realistic_loop_needed
+    from vsform.sim.sampled import realistic_loop_needed
 
     sc = load_scenario(path)
     plain = sc.leader_follower is None and not realistic_loop_needed(sc) and sc.network is None

@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vsform.errors import ScenarioError
-from vsform.graph import Graph, topology_edges
+from vsform.core.graph import Graph, topology_edges
 
 
 def test_gain_matrices_18_20():

@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vsform.metrics import decay_rate, formation_index_of, time_below
+from vsform.core.metrics import decay_rate, formation_index_of, time_below
 
 
 @settings(max_examples=40, deadline=None)

@@ -1,4 +1,4 @@
-"""Channels, link failures, switching topologies and the coupled law over the network (vsform.network)."""
+"""Channels, link failures, switching topologies and the coupled law over the network (vsform.sim.network)."""
 
 from __future__ import annotations
 
@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from conftest import triangle_dict
 
-from vsform.control import coupled_sum_local, kinematic_inputs
+from vsform.core.law import coupled_sum_local, kinematic_inputs
 from vsform.errors import ScenarioError
-from vsform.network import CoupledOverNetwork, GilbertElliott, both_directions, deliver, gilbert_elliott_states
-from vsform.realistic.loop import DesiredTable
-from vsform.scenario import scenario_from_dict
-from vsform.simulate import simulate
-from vsform.system import System
+from vsform.sim.network import CoupledOverNetwork, GilbertElliott, both_directions, deliver, gilbert_elliott_states
+from vsform.sim.sampled import DesiredTable
+from vsform.config.scenario import scenario_from_dict
+from vsform.sim.integrate import simulate
+from vsform.core.closed_loop import System
 
 H = 0.05
 JUMP = [{"time": 1.0, "robot": 1, "displacement": [0.8, -0.5], "heading": 0.3}]
@@ -170,7 +170,7 @@ def test_a_new_edge_of_a_schedule_takes_the_default_coupling():
     sc = sampled(duration=1.0, graph={"edges": [{"between": [1, 2], "ct_x": 2.5, "ct_y": 1.5, "ct_theta": 0.7}],
                                       "coupling": {"ct_x": 0.4, "ct_y": 0.3, "ct_theta": 0.2}},
                  network={"schedule": [{"time": 0.5, "topology": "complete"}]})
-    from vsform.network import topology_of
+    from vsform.sim.network import topology_of
 
     s = System.from_scenario(sc)
     topo = topology_of(sc, s.graph.edges, np.stack([s.graph.ct_x, s.graph.ct_y, s.graph.ct_theta], -1), np.zeros(1))
@@ -238,7 +238,7 @@ def test_network_scenario_errors_name_the_field():
 def test_per_link_channel_overrides_key_by_key():
     sc = sampled(duration=1.0, network={"delay": 0.1, "jitter": 0.05, "links": [
         {"sender": 2, "receiver": 3, "delay": 0.2}, {"between": [1, 2], "burst": {"p_good_bad": 0.5}}]})
-    from vsform.network import link_channels
+    from vsform.sim.network import link_channels
 
     ch = link_channels(sc, both_directions(np.array([[0, 1], [1, 2]])))
     assert [c.delay for c in ch] == [0.1, 0.1, 0.2, 0.1]

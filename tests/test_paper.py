@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vsform import paper
-from vsform.metrics import formation_index
+from vsform.core.metrics import formation_index
 
 KNOWN_DISCREPANCIES = {"F15a", "F15b", "F15c"}
 """Findings our ideal-robot analogue of Section 5 does not reproduce (reported, not tuned away; README,
@@ -59,7 +59,7 @@ def test_findings_of_the_paper(paper_run):
 
 
 def _index(r):
-    """Eq. (43) written out over the ordered pairs, independently of vsform.metrics."""
+    """Eq. (43) written out over the ordered pairs, independently of vsform.core.metrics."""
     pos, pl = r.pose[..., :2], r.place
     n = pos.shape[1]
     return sum((np.linalg.norm(pos[:, i] - pos[:, j], axis=-1) - np.linalg.norm(pl[:, i] - pl[:, j], axis=-1)) ** 2

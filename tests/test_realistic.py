@@ -13,15 +13,15 @@ from scipy.integrate import solve_ivp
 
 from vsform import paper
 from vsform.errors import ScenarioError
-from vsform.metrics import formation_index, tracking_error_norm
-from vsform.model import dynamic_unicycle, unicycle_closed_form
-from vsform.profiles import EPUCK, RobotProfile, profile
-from vsform.realistic import WheelModel, body_force, body_velocity, quantise, saturate, wheel_speeds, wheel_torques
-from vsform.realistic.loop import DesiredTable, advance_dynamic, advance_kinematic
+from vsform.core.metrics import formation_index, tracking_error_norm
+from vsform.core.unicycle import dynamic_unicycle, unicycle_closed_form
+from vsform.config.profiles import EPUCK, RobotProfile, profile
+from vsform.sim.drive import WheelModel, body_force, body_velocity, quantise, saturate, wheel_speeds, wheel_torques
+from vsform.sim.sampled import DesiredTable, advance_dynamic, advance_kinematic
 from vsform.result import load_result
-from vsform.scenario import scenario_from_dict
-from vsform.simulate import SolverOptions, simulate
-from vsform.system import System
+from vsform.config.scenario import scenario_from_dict
+from vsform.sim.integrate import SolverOptions, simulate
+from vsform.core.closed_loop import System
 
 LAB = {
     "sensing": {"position_std": 0.002, "heading_std": 0.02, "latency": 0.06, "drop": 0.05},
@@ -299,7 +299,7 @@ def test_a_sampled_result_saves_loads_and_exports(tmp_path):
 
 # ------------------------------------------------------------------------------- model mismatch (36)
 def _aligned_dynamic(duration: float) -> dict:
-    from vsform.experiment import aligned_dynamic_scenario
+    from vsform.studies.experiment import aligned_dynamic_scenario
 
     return aligned_dynamic_scenario(paper.section5(True), 0.16, 9.8e-5, (15.0, 15.0, 15.0), duration).to_dict()
 
@@ -366,7 +366,7 @@ def test_realistic_keys_are_in_the_resolved_scenario_with_defaults():
 
 # ------------------------------------------------------------------------------ the Section-5 study
 def test_mismatch_study_rows():
-    from vsform.experiment import mismatch_study
+    from vsform.studies.experiment import mismatch_study
 
     rows = mismatch_study(None, ratios=(1.0, 1.5), alone=(1.5,), duration=4.0)
     assert set(rows) == {"both-1", "both-1.5", "mass-1.5", "inertia-1.5"}
@@ -380,7 +380,7 @@ def test_experiment_study_writes_figures_table_and_claims(tmp_path):
 
     import yaml
 
-    from vsform.experiment import PLANTS, run_experiment
+    from vsform.studies.experiment import PLANTS, run_experiment
 
     rep = run_experiment(tmp_path, mismatch=False)
     data = json.loads((tmp_path / "experiment.json").read_text())
@@ -402,7 +402,7 @@ def test_experiment_study_writes_figures_table_and_claims(tmp_path):
 def test_dynamic_plant_holds_a_wheel_at_its_speed_limit():
     """Constant force from rest on a straight line: v = a t until the wheels reach r * limit, then v
     stays there exactly (the torque beyond is cut); a turn-only torque likewise caps omega."""
-    from vsform.realistic.loop import IdealDynamicPlant
+    from vsform.sim.sampled import IdealDynamicPlant
 
     wheels = WheelModel.from_profiles([EPUCK, EPUCK])
     plant = IdealDynamicPlant(np.zeros((2, 5)), np.array([0.2, 0.2]), np.array([1e-4, 1e-4]), wheels)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from vsform.formation import Formation, Shape
-from vsform.reference import PathReference, UnicycleReference
+from vsform.core.formation import Formation, Shape
+from vsform.core.reference import PathReference, UnicycleReference
 
 H = 1e-4
 

@@ -19,10 +19,10 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from vsform import paper
-from vsform.conditions import check
+from vsform.core.conditions import check
 from vsform.errors import ScenarioError
-from vsform.metrics import formation_index, tracking_error_norm
-from vsform.report import (
+from vsform.core.metrics import formation_index, tracking_error_norm
+from vsform.views.report import (
     REPORT_NAME,
     UID_CURSOR,
     UID_DESIRED,
@@ -44,9 +44,9 @@ from vsform.report import (
     write_sweep_report,
 )
 from vsform.result import Result
-from vsform.scenario import scenario_from_dict
-from vsform.simulate import simulate
-from vsform.system import System
+from vsform.config.scenario import scenario_from_dict
+from vsform.sim.integrate import simulate
+from vsform.core.closed_loop import System
 
 CHROMIUM = "/usr/bin/chromium"
 # --disable-dev-shm-usage: containers often give /dev/shm 64 MB, too little for Chromium's compositor.

@@ -1,9 +1,9 @@
 import numpy as np
 from conftest import triangle
 
-from vsform.metrics import formation_index
+from vsform.core.metrics import formation_index
 from vsform.result import load_result
-from vsform.simulate import simulate
+from vsform.sim.integrate import simulate
 
 
 def test_save_load_roundtrip_and_csv(tmp_path):

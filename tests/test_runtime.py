@@ -22,15 +22,15 @@ import pytest
 from conftest import triangle
 
 from vsform.errors import ScenarioError
-from vsform.metrics import formation_index, formation_index_of, integral
+from vsform.core.metrics import formation_index, formation_index_of, integral
 from vsform.result import load_result
 from vsform.runtime import messages as m
 from vsform.runtime.agent import RobotLaw
 from vsform.runtime.config import Faults
 from vsform.runtime.launch import LaunchOptions, check_launchable, launch
-from vsform.scenario import load_scenario, scenario_from_dict
-from vsform.simulate import simulate
-from vsform.system import System
+from vsform.config.scenario import load_scenario, scenario_from_dict
+from vsform.sim.integrate import simulate
+from vsform.core.closed_loop import System
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENT = ROOT / "scenarios" / "experiment-coupled.yaml"

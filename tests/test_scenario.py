@@ -14,10 +14,10 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vsform import docs
-from vsform.conditions import check
+from vsform.config import docs
+from vsform.core.conditions import check
 from vsform.errors import ScenarioError
-from vsform.scenario import (
+from vsform.config.scenario import (
     STARTER_TOML,
     STARTER_YAML,
     Scenario,
@@ -26,8 +26,8 @@ from vsform.scenario import (
     parse_override,
     scenario_from_dict,
 )
-from vsform.simulate import simulate
-from vsform.system import System
+from vsform.sim.integrate import simulate
+from vsform.core.closed_loop import System
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -276,7 +276,7 @@ def test_a_key_given_twice_is_refused_at_any_depth(tmp_path):
     merged.write_text("common: &c {v: 1.0, omega: 0.2}\n" + text.replace("reference:\n", "reference:\n  <<: *c\n", 1))
     data = yaml.safe_load(merged.read_text())
     data.pop("common")
-    from vsform.scenario import read_scenario_data
+    from vsform.config.scenario import read_scenario_data
 
     assert read_scenario_data(merged)["reference"] == data["reference"]
 
@@ -473,7 +473,7 @@ def test_the_new_shipped_scenarios_exist():
 @pytest.mark.parametrize("name", NEW_SHIPPED)
 def test_new_shipped_scenarios_converge(name):
     """Each richer scenario converges: I ends far below its peak, every robot near its place."""
-    from vsform.metrics import formation_index, tracking_error_norm
+    from vsform.core.metrics import formation_index, tracking_error_norm
 
     res = simulate(load_scenario(ROOT / "scenarios" / f"{name}.yaml"))
     index = formation_index(res)
@@ -488,7 +488,7 @@ def test_every_example_loads_checks_and_runs(path):
     sc = load_scenario(path)
     assert check(sc).ok, check(sc).text()
     res = simulate(sc)
-    from vsform.metrics import formation_index
+    from vsform.core.metrics import formation_index
 
     assert formation_index(res)[-1] < 1e-2 * formation_index(res).max()
 
@@ -499,7 +499,7 @@ def test_every_example_loads_checks_and_runs(path):
 def test_docs_scenario_md_is_up_to_date():
     doc = ROOT / "docs" / "scenario.md"
     current = doc.read_text(encoding="utf-8") if doc.exists() else ""
-    assert current == docs.scenario_reference(), "docs/scenario.md is stale: run `python -m vsform.docs`"
+    assert current == docs.scenario_reference(), "docs/scenario.md is stale: run `python -m vsform.config.docs`"
 
 
 def test_docs_cover_every_key_with_a_description():

@@ -8,11 +8,11 @@ from hypothesis import strategies as st
 from scipy.linalg import expm
 
 from vsform import paper
-from vsform.conditions import check
-from vsform.metrics import tracking_error_norm
-from vsform.scenario import scenario_from_dict
-from vsform.simulate import SolverOptions, output_grid, simulate
-from vsform.system import System
+from vsform.core.conditions import check
+from vsform.core.metrics import tracking_error_norm
+from vsform.config.scenario import scenario_from_dict
+from vsform.sim.integrate import SolverOptions, output_grid, simulate
+from vsform.core.closed_loop import System
 
 
 def test_thetae_obeys_linear_closed_loop_exactly():

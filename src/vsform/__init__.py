@@ -14,13 +14,13 @@ Quick use::
     I = vsform.formation_index(res)
 """
 
-from vsform import paper
-from vsform.conditions import CheckReport, check
+from vsform.studies import paper
+from vsform.core.conditions import CheckReport, check
 from vsform.errors import ScenarioError, SimulationError, VsformError
-from vsform.metrics import decay_rate, formation_index, time_below, tracking_error_norm
+from vsform.core.metrics import decay_rate, formation_index, time_below, tracking_error_norm
 from vsform.result import Result, load_result
-from vsform.scenario import Scenario, load_scenario, scenario_from_dict
-from vsform.simulate import SolverOptions, simulate
+from vsform.config.scenario import Scenario, load_scenario, scenario_from_dict
+from vsform.sim.integrate import SolverOptions, simulate
 
 CITATION = (
     "A. Sadowska, T. van den Broek, H. Huijberts, N. van de Wouw, D. Kostić, H. Nijmeijer, "

@@ -129,7 +129,7 @@ class Result:
 
     def write_csv(self, directory: str | Path) -> None:
         """Write ``trajectory.csv`` and ``index.csv`` (t, I of Eq. (43)) into ``directory``."""
-        from vsform.metrics import formation_index
+        from vsform.core.metrics import formation_index
 
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)

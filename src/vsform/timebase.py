@@ -1,6 +1,6 @@
 """The time base of the sampled loops: control instants and the event-time key they are compared by.
 
-The sampled-data loop (:mod:`vsform.realistic.loop`), the network model (:mod:`vsform.network`) and the
+The sampled-data loop (:mod:`vsform.sim.sampled`), the network model (:mod:`vsform.sim.network`) and the
 distributed runtime (:mod:`vsform.runtime`) all decide "has this frame / message arrived by control
 instant k?" by comparing times. Floating-point sums such as ``k * h`` and ``j * T_s + latency`` that are
 equal on paper differ in the last bits, so every comparison goes through :func:`time_key` (times rounded

@@ -5,12 +5,12 @@
 * :func:`run_ensemble` -- classical RK4 with the law evaluated at every stage or held over a step
   (:class:`EngineOptions`), compiled with numba (extra ``[fast]``) or in numpy; decimated output in
   memory (:class:`MemorySink`) or streamed to a ``.npy`` file (:class:`NpySink`).
-* :func:`run` -- one scenario to a :class:`~vsform.result.Result`, like :func:`vsform.simulate.simulate`;
+* :func:`run` -- one scenario to a :class:`~vsform.result.Result`, like :func:`vsform.sim.integrate.simulate`;
   :func:`run_many` -- many scenarios of one structure to a list of Results.
 * :func:`unsupported_features` -- the keys of a scenario the engine does not implement (the sampled-data
   loop, sensing, actuation, robot profiles, other plants, networks, leader-follower); the engine refuses
   such a scenario with a ScenarioError naming it and the key (:func:`check_supported`) rather than
-  simulate something else than :func:`vsform.simulate.simulate` would. ``vsform sweep`` batches runs
+  simulate something else than :func:`vsform.sim.integrate.simulate` would. ``vsform sweep`` batches runs
   into ensembles by this rule (:mod:`vsform.sweep`, 'Engines').
 
 The hot loop is fused: desired motion (12)-(13), errors (14), coupling sums over the CSR rows of
@@ -32,14 +32,14 @@ from vsform.engine.ensemble import (
 )
 from vsform.engine.fixed import EngineOptions, EngineOutput, MemorySink, NpySink, run_ensemble
 from vsform.result import Result
-from vsform.scenario import Scenario
+from vsform.config.scenario import Scenario
 
 
 def run_many(scenarios: Sequence[Scenario], options: EngineOptions | None = None) -> list[Result]:
     """Simulate scenarios of one structure together (one ensemble) with the fixed-step engine.
 
     Returns one :class:`~vsform.result.Result` per scenario, recorded by
-    :func:`vsform.simulate.record` (the reference closed loop :meth:`vsform.system.System.evaluate`)
+    :func:`vsform.sim.integrate.record` (the reference closed loop :meth:`vsform.core.closed_loop.System.evaluate`)
     along the engine's states.
 
     Raises
@@ -50,7 +50,7 @@ def run_many(scenarios: Sequence[Scenario], options: EngineOptions | None = None
     SimulationError
         If a member diverges or a desired speed vanishes.
     """
-    from vsform.simulate import record
+    from vsform.sim.integrate import record
 
     opt = options or EngineOptions()
     ens = Ensemble.from_scenarios(scenarios)

@@ -1,6 +1,6 @@
-"""The closed loop as one compiled function, for the adaptive solvers of :func:`vsform.simulate.simulate`.
+"""The closed loop as one compiled function, for the adaptive solvers of :func:`vsform.sim.integrate.simulate`.
 
-:meth:`vsform.system.System.evaluate` is the reference implementation of the closed loop; it costs
+:meth:`vsform.core.closed_loop.System.evaluate` is the reference implementation of the closed loop; it costs
 hundreds of microseconds per call on three robots (numpy overhead on tiny arrays), and a stiff paper
 case needs tens of thousands of calls. :class:`FusedClosedLoop` computes the same right-hand side --
 virtual centre, desired motion (12)-(13), errors (14)/(15), coupling sums (18)-(20), law (16) or (36),
@@ -10,7 +10,7 @@ written out; no finite differences) for the implicit solvers.
 What differs from the reference, by design:
 
 * a unicycle virtual centre (44) whose heading has a closed form is evaluated by the reference's own
-  quadrature (:meth:`~vsform.reference.UnicycleReference.quadrature_table`: the panel sums, completed
+  quadrature (:meth:`~vsform.core.reference.UnicycleReference.quadrature_table`: the panel sums, completed
   by the same 16-node Gauss-Legendre rule); without a closed form, (x_vc, y_vc, theta_vc) are
   integrated as part of the ODE state instead of being read from the reference's dense solution
   (integration error only);
@@ -32,7 +32,7 @@ from vsform.engine._jit import HAVE_NUMBA, njit
 from vsform.engine.fastmath import sincos
 from vsform.engine.kernels import TWO_PI, coupled, dynamic_law, errors_stage, kinematic_law
 from vsform.engine.program import UnsupportedExpressionError, compile_program, run_program
-from vsform.reference import PathReference, UnicycleReference
+from vsform.core.reference import PathReference, UnicycleReference
 
 # Header of the integer parameter block: scalars, then (offset, length) of each packed block.
 _H_N, _H_K, _H_NVC, _H_KIND, _H_CLOSED, _H_CONST, _H_DYN, _H_NREG = range(8)
@@ -313,7 +313,7 @@ def fused_closed_loop(
 
 @dataclass(frozen=True)
 class FusedClosedLoop:
-    """The closed loop of a :class:`~vsform.system.System` as one compiled function of (t, y).
+    """The closed loop of a :class:`~vsform.core.closed_loop.System` as one compiled function of (t, y).
 
     Build it with :meth:`build` (None where numba is missing or an expression cannot be compiled).
     y = (robot states (N, K) flattened, then ``n_vc`` virtual-centre states: 0, or 3 for a unicycle
@@ -332,10 +332,10 @@ class FusedClosedLoop:
 
     @classmethod
     def build(cls, system: object, duration: float) -> FusedClosedLoop | None:
-        """Pack a system (``vsform.system.System``) for :func:`fused_closed_loop`, covering [0, duration]."""
+        """Pack a system (``vsform.core.closed_loop.System``) for :func:`fused_closed_loop`, covering [0, duration]."""
         if not HAVE_NUMBA:
             return None
-        from vsform.system import System
+        from vsform.core.closed_loop import System
 
         assert isinstance(system, System)
         f = system.formation
@@ -408,7 +408,7 @@ class FusedClosedLoop:
 
     def initial(self, system: object, state: np.ndarray) -> np.ndarray:
         """The ODE state at t = 0: robot states (N, K) and the VC's start (x, y[, theta])."""
-        from vsform.system import System
+        from vsform.core.closed_loop import System
 
         assert isinstance(system, System)
         vc = np.array(system.formation.reference.start[: self.n_vc]) if self.n_vc else np.zeros(0)  # type: ignore[attr-defined]

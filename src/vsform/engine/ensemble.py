@@ -4,7 +4,7 @@ What may differ between members: tracking gains, coupling gains on the shared ed
 masses and inertias, initial states, perturbations, and the formation (virtual centre and shape); members
 with equal formations share one evaluation of the virtual centre. A single scenario is an ensemble of
 one. Large formations (10^4-10^5 robots) are built from arrays directly (:func:`large_formation`),
-without a :class:`~vsform.scenario.Scenario` per robot.
+without a :class:`~vsform.config.scenario.Scenario` per robot.
 """
 
 from __future__ import annotations
@@ -16,13 +16,13 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sps
 
-from vsform.control import DynamicGains, GainMatrices, TrackingGains
+from vsform.core.law import DynamicGains, GainMatrices, TrackingGains
 from vsform.errors import ScenarioError, short_repr
-from vsform.formation import Shape
-from vsform.graph import Graph
-from vsform.reference import Reference, UnicycleReference
-from vsform.scenario import Scenario
-from vsform.system import System, formation_inputs
+from vsform.core.formation import Shape
+from vsform.core.graph import Graph
+from vsform.core.reference import Reference, UnicycleReference
+from vsform.config.scenario import Scenario
+from vsform.core.closed_loop import System, formation_inputs
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ class Ensemble:
     mass, inertia : (B, N) [kg], [kg m^2]
     initial_state : (B, N, K)
     jumps : the perturbations of all members, in time order
-    systems : the members as :class:`~vsform.system.System` when built from scenarios (for results)
+    systems : the members as :class:`~vsform.core.closed_loop.System` when built from scenarios (for results)
     """
 
     law: str
@@ -230,7 +230,7 @@ ENGINE_SCENARIO_KEYS = frozenset(
     {"name", "description", "seed", "duration", "output_step", "law", "tracking_only", "reference", "defaults",
      "robots", "graph", "perturbations", "integrator"}
 )
-"""Keys of :class:`~vsform.scenario.Scenario` the engine implements (``integrator``: the adaptive solver's
+"""Keys of :class:`~vsform.config.scenario.Scenario` the engine implements (``integrator``: the adaptive solver's
 settings, replaced by the engine's own step; ``seed``: where the graph draws from it). Any other key must
 keep its default (``plant``: the ideal plant without mass or inertia of its own)."""
 ENGINE_ROBOT_KEYS = frozenset({"name", "pose", "place", "gains", "mass", "inertia", "velocity"})
@@ -240,8 +240,8 @@ _WHAT = {
     "sample_period": "the sampled-data loop (the law held over sample_period, vsform.realistic)",
     "sensing": "localisation models (vsform.realistic)",
     "actuation": "actuation models (vsform.realistic)",
-    "network": "imperfect communication (vsform.network)",
-    "leader_follower": "the leader-follower baseline (vsform.baselines)",
+    "network": "imperfect communication (vsform.sim.network)",
+    "leader_follower": "the leader-follower baseline (vsform.sim.baselines)",
     "profile": "robot profiles (wheel limits, steppers; vsform.realistic)",
     "plant": "a plant other than the ideal model (10)/(29) with the law's own mass and inertia",
 }
@@ -259,7 +259,7 @@ def _changed(model: Any, keys: frozenset[str], prefix: str) -> list[tuple[str, s
 def unsupported_features(sc: Scenario) -> list[tuple[str, str, Any]]:
     """Every key of ``sc`` the fixed-step engine does not implement: (field path, what it is, its value).
 
-    Empty when the engine simulates ``sc`` exactly as :func:`vsform.simulate.simulate` would (up to the
+    Empty when the engine simulates ``sc`` exactly as :func:`vsform.sim.integrate.simulate` would (up to the
     integration error). The engine implements the continuous closed loop (16)/(36) with (10)/(29): not
     ``sample_period``, ``sensing``, ``actuation``, ``network``, ``leader_follower``, robot profiles,
     ``plant: mujoco`` or a plant mass/inertia of its own, nor any key added to the schema later that it

@@ -142,7 +142,7 @@ def _multiple(value: float, step: float, what: str) -> int:
 
 
 def output_times(duration: float, output_step: float, n_total: int, every: int, h: float) -> np.ndarray:
-    """The engine's output times: :func:`vsform.simulate.output_grid` -- 0, output_step, 2 output_step, ...
+    """The engine's output times: :func:`vsform.sim.integrate.output_grid` -- 0, output_step, 2 output_step, ...
     and the duration itself when it is not a multiple of the output step -- checked to fall on the
     engine's steps (multiples of ``every`` steps of ``h``, then step ``n_total``).
 
@@ -152,7 +152,7 @@ def output_times(duration: float, output_step: float, n_total: int, every: int, 
         If the grid and the steps disagree (an output step within the tolerance of a multiple of h
         whose rounding error would add up over the run); naming the field and the values.
     """
-    from vsform.simulate import output_grid
+    from vsform.sim.integrate import output_grid
 
     grid = output_grid(duration, output_step)
     steps = np.arange(0, n_total + 1, every)
@@ -221,9 +221,9 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
     Returns
     -------
     EngineOutput
-        States at the times of :func:`vsform.simulate.output_grid`: t = 0, output_step, ... and the
+        States at the times of :func:`vsform.sim.integrate.output_grid`: t = 0, output_step, ... and the
         duration when it is not a multiple of the output step (a sample at a perturbation time is taken
-        just after the jump, as in :func:`vsform.simulate.simulate`).
+        just after the jump, as in :func:`vsform.sim.integrate.simulate`).
 
     Raises
     ------

@@ -52,7 +52,7 @@ def desired_robot(
 
     Returns (x_d, y_d, phi, v_d, omega_d, dv_d, domega_d), where phi = atan2 of the robot's desired
     velocity in the VC frame (wrapped; theta_d = theta_vc + phi continued in time) and the rates are
-    zero unless ``with_rates``. Same formulas, in the same order, as :meth:`vsform.formation.Formation.desired`.
+    zero unless ``with_rates``. Same formulas, in the same order, as :meth:`vsform.core.formation.Formation.desired`.
     (Scalars, not the signal row: loop-invariant loads from an array would keep LLVM from vectorising.)
     """
     # q1 = p1 + w J p0, dq1, ddq1, q2 = dq1 + w J q1, dq2, q3 (derivatives of R^T (r_d - r_vc), Eq. (12)).

@@ -1,11 +1,11 @@
 """One robot's controller as a process: its own law, from its own pose and its neighbours' messages.
 
 :class:`RobotLaw` is robot i's part of the closed loop, evaluated with the simulator's law code --
-:func:`vsform.tracking_error.tracking_error` (14), :func:`~vsform.tracking_error.tracking_error_rate`
-(15)/(33), :func:`vsform.control.coupled_sum_local` (the row i of (18)-(20)), and
-:func:`vsform.control.formation_law` ((16), or (30)-(36)) -- then the robot's wheels
-(:meth:`vsform.realistic.drive.WheelModel.velocity_command` / ``force_command``), exactly as the
-sampled loop of :mod:`vsform.realistic.loop` and the networked law of :mod:`vsform.network` compose them.
+:func:`vsform.core.tracking.tracking_error` (14), :func:`~vsform.core.tracking.tracking_error_rate`
+(15)/(33), :func:`vsform.core.law.coupled_sum_local` (the row i of (18)-(20)), and
+:func:`vsform.core.law.formation_law` ((16), or (30)-(36)) -- then the robot's wheels
+(:meth:`vsform.sim.drive.WheelModel.velocity_command` / ``force_command``), exactly as the
+sampled loop of :mod:`vsform.sim.sampled` and the networked law of :mod:`vsform.sim.network` compose them.
 
 :class:`Agent` runs it over Zenoh. At each control instant k (the world's :class:`PoseMsg`):
 
@@ -14,11 +14,11 @@ sampled loop of :mod:`vsform.realistic.loop` and the networked law of :mod:`vsfo
 2. it waits for its neighbours' StateMsg of instant k -- lockstep: from every neighbour the world
    lists as a member of the step and that is alive; realtime: at most ``gather`` of a period;
 3. the messages pass through the scenario's simulated channels (``network``: the same realisation
-   as :func:`vsform.network.deliver` -- lost, delayed, out of order), and the latest message received
+   as :func:`vsform.sim.network.deliver` -- lost, delayed, out of order), and the latest message received
    from each neighbour is kept (an older one never replaces a newer one);
 4. under the ``drop_both`` timeout policy it publishes an :class:`AckMsg` (what it has heard; lockstep
    waits for its neighbours' acks): edge {i, j} is used iff i's latest message from j and j's latest
-   from i are both at most ``network.timeout`` old -- the handshake that :mod:`vsform.network`
+   from i are both at most ``network.timeout`` old -- the handshake that :mod:`vsform.sim.network`
    idealises, here carried by messages (acks are not subject to the simulated channel);
 5. it evaluates its law and publishes its wheel command (:class:`CommandMsg`).
 
@@ -40,21 +40,21 @@ from typing import Any
 
 import numpy as np
 
-from vsform.control import (
+from vsform.core.law import (
     DynamicGains,
     coupled_sum_local,
     formation_law,
 )
-from vsform.network import Network, both_directions, coupling_in_use, deliver, topology_of
-from vsform.realistic.drive import WheelModel
-from vsform.realistic.loop import DesiredTable, robot_profiles
-from vsform.realistic.spec import Actuation
+from vsform.sim.network import Network, both_directions, coupling_in_use, deliver, topology_of
+from vsform.sim.drive import WheelModel
+from vsform.sim.sampled import DesiredTable, robot_profiles
+from vsform.config.realistic import Actuation
 from vsform.runtime import messages as m
 from vsform.runtime.config import RuntimeConfig, read_config
-from vsform.scenario import Scenario, scenario_from_dict
-from vsform.system import System
+from vsform.config.scenario import Scenario, scenario_from_dict
+from vsform.core.closed_loop import System
 from vsform.timebase import instants, time_key
-from vsform.tracking_error import tracking_error, tracking_error_rate
+from vsform.core.tracking import tracking_error, tracking_error_rate
 
 _EPS = 1e-9
 MAX_REPORTED = 5  # the reasons of the first few malformed / non-neighbour messages go into the report
@@ -76,7 +76,7 @@ class RobotLaw:
     ----------
     control_t : (n_c,) control instants k * sample_period
     senders : (M,) the neighbour sending on each incoming link (0-based), in the order of
-        :func:`vsform.network.both_directions`, as :class:`vsform.network.CoupledOverNetwork` sums them
+        :func:`vsform.sim.network.both_directions`, as :class:`vsform.sim.network.CoupledOverNetwork` sums them
     neighbours : the robots it may ever be coupled to (any graph of the run), 0-based, sorted
     send_every : messages are sent every ``send_every`` control instants
     """
@@ -185,7 +185,7 @@ class RobotLaw:
 
     def in_use(self, k: int, latest: np.ndarray, their_view: np.ndarray) -> np.ndarray:
         """(M,) bool: the links whose latest message the law uses at instant k, by the timeout policy of
-        :mod:`vsform.network`. ``latest``: send instant of the latest message received on each link;
+        :mod:`vsform.sim.network`. ``latest``: send instant of the latest message received on each link;
         ``their_view``: the send instant of the latest message each neighbour reports having from this
         robot (-1 none), as of its latest ack/state."""
         return coupling_in_use(self.policy, self.edge_active(k), latest >= 0, self.fresh(k, latest),

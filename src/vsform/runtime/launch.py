@@ -39,7 +39,7 @@ from vsform.errors import CommunicationError, ScenarioError
 from vsform.runtime import messages as m
 from vsform.runtime.bus import LOOPBACK, Bus, BusConfig, free_port
 from vsform.runtime.config import Clock, Faults, RuntimeConfig
-from vsform.scenario import Scenario
+from vsform.config.scenario import Scenario
 
 EXIT_GRACE = 5.0
 """Seconds the launcher gives its processes to end on their own before SIGTERM (then as long before SIGKILL)."""

@@ -103,7 +103,7 @@ class StateMsg(BaseMessage):
 
 class AckMsg(BaseMessage):
     """What robot ``robot`` has heard after the messages of instant ``k`` were delivered: the
-    handshake of the ``drop_both`` timeout policy (see :mod:`vsform.network`)."""
+    handshake of the ``drop_both`` timeout policy (see :mod:`vsform.sim.network`)."""
 
     kind: Literal["ack"] = "ack"
     robot: int = Field(ge=1)

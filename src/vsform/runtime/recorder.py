@@ -3,7 +3,7 @@ result of ``vsform run`` (``result.nc``, ``trajectory.csv``, ``index.csv``, ``sc
 ``runtime.json`` (events and counters), so that every plot and metric works on a deployed run.
 
 The arrays come from :class:`~vsform.runtime.messages.TruthMsg` (true state, actual velocity, input
-held) and are packed by :func:`vsform.realistic.loop.pack_result` -- the same function the sampled
+held) and are packed by :func:`vsform.sim.sampled.pack_result` -- the same function the sampled
 loop uses -- so errors (14), desired motion and places are computed as for a simulated run. A run
 that was stopped or lost its world is written up to the last output sample received (``info``
 says ``complete: false``).
@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from vsform.realistic.loop import pack_result
+from vsform.sim.sampled import pack_result
 from vsform.result import Result, atomic_path
 from vsform.runtime import messages as m
 from vsform.runtime.config import RuntimeConfig, read_config
-from vsform.scenario import scenario_from_dict
-from vsform.system import System
+from vsform.config.scenario import scenario_from_dict
+from vsform.core.closed_loop import System
 
 REPORT_GRACE = 3.0
 """Seconds the recorder waits, after the world is done, for the live agents' reports."""
@@ -136,7 +136,7 @@ class Recorder:
         return pack_result(self.system, t, states, vel, inputs, self.sc.to_dict(), info)
 
     def system_grid_size(self) -> int:
-        from vsform.simulate import output_grid
+        from vsform.sim.integrate import output_grid
 
         return int(output_grid(self.sc.duration, self.sc.output_step).size)
 

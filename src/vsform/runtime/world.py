@@ -1,7 +1,7 @@
 """The plant process: the robots and the camera, on the timeline of the sampled loop.
 
-The world is :func:`vsform.realistic.loop.simulate_sampled` with its controller taken out and put on
-the bus. It builds the same plant (:func:`~vsform.realistic.loop.make_plant`: the ideal models (10)/(29)
+The world is :func:`vsform.sim.sampled.simulate_sampled` with its controller taken out and put on
+the bus. It builds the same plant (:func:`~vsform.sim.sampled.make_plant`: the ideal models (10)/(29)
 advanced exactly between events, or MuJoCo), the same camera (frames every ``sensing.period`` with
 seeded noise, drops and latency, from the same random streams) and the same actuation link (command
 latency and loss), and processes the events of one instant in the same order: pose jumps, frames
@@ -38,13 +38,13 @@ from typing import Any
 
 import numpy as np
 
-from vsform.realistic.drive import WheelModel
-from vsform.realistic.loop import make_plant, robot_profiles, true_mass_inertia
-from vsform.realistic.spec import Actuation, Sensing
+from vsform.sim.drive import WheelModel
+from vsform.sim.sampled import make_plant, robot_profiles, true_mass_inertia
+from vsform.config.realistic import Actuation, Sensing
 from vsform.runtime import messages as m
 from vsform.runtime.config import RuntimeConfig, read_config
-from vsform.scenario import scenario_from_dict
-from vsform.system import System
+from vsform.config.scenario import scenario_from_dict
+from vsform.core.closed_loop import System
 from vsform.timebase import instants, time_key
 
 _EPS = 1e-9
@@ -56,7 +56,7 @@ class World:
     """The world process of one run (see the module docstring)."""
 
     def __init__(self, cfg: RuntimeConfig, bus: Any) -> None:
-        from vsform.simulate import output_grid
+        from vsform.sim.integrate import output_grid
 
         self.cfg, self.bus, self.run = cfg, bus, cfg.run
         sc = scenario_from_dict(cfg.scenario, "runtime configuration")
@@ -202,7 +202,7 @@ class World:
     def _body_wheels(self, cmd: m.CommandMsg) -> tuple[np.ndarray, np.ndarray]:
         """A command's body values and wheel values; for a robot with a profile the body values are
         those its wheels make (the robot obeys its wheels)."""
-        from vsform.realistic.drive import body_force, body_velocity
+        from vsform.sim.drive import body_force, body_velocity
 
         i = cmd.robot - 1
         body = np.array(cmd.body, dtype=float)

@@ -27,13 +27,13 @@ import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
-from vsform.baselines import LeaderFollower, check_leader_follower
+from vsform.sim.baselines import LeaderFollower, check_leader_follower
 from vsform.errors import ExpressionError, ScenarioError
 from vsform.errors import short_repr as _short
 from vsform.expr import parse_expression
-from vsform.network import Network, check_network
-from vsform.profiles import RobotProfile
-from vsform.realistic.spec import Actuation, Plant, Sensing, check_realistic
+from vsform.sim.network import Network, check_network
+from vsform.config.profiles import RobotProfile
+from vsform.config.realistic import Actuation, Plant, Sensing, check_realistic
 
 MAX_FILE_BYTES = 10_000_000
 """Largest scenario file read [bytes]; anything larger is refused before parsing."""
@@ -290,11 +290,11 @@ class Scenario(_Model):
     actuation: Actuation | None = Field(None, description="wheel commands: saturation, quantisation, latency, loss")
     plant: Plant = Field(Plant(), description="what the commands drive: ideal | mujoco, and its true mass and inertia")
     network: Network | None = Field(
-        None, description="imperfect communication (vsform.network): per-link delay, jitter, loss, bursts, failures, "
+        None, description="imperfect communication (vsform.sim.network): per-link delay, jitter, loss, bursts, failures, "
         "switching topologies, timeout policy; needs sample_period. null: every robot knows its neighbours' errors",
     )
     leader_follower: LeaderFollower | None = Field(
-        None, description="run the leader-follower baseline (Desai et al. 2001, vsform.baselines) instead of the "
+        None, description="run the leader-follower baseline (Desai et al. 2001, vsform.sim.baselines) instead of the "
         "coupled law; null: the coupled law",
     )
 
@@ -347,7 +347,7 @@ class Scenario(_Model):
                 raise ValueError(f"{where}: the edge {i + 1}-{j + 1} is already graph.edges[{seen[key] + 1}]")
             seen[key] = k
         if self.graph.topology != "none":
-            from vsform.graph import topology_edges
+            from vsform.core.graph import topology_edges
 
             center = self.robot_index(self.graph.center, "graph.center") if self.graph.topology == "star" else 0
             topology_edges(self.graph.topology, self.n_robots, rows=self.graph.rows, radius=self.graph.radius,

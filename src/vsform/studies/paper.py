@@ -18,7 +18,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from vsform.metrics import (
+from vsform.core.metrics import (
     decay_rate,
     first_perturbation,
     formation_index,
@@ -27,7 +27,7 @@ from vsform.metrics import (
     tracking_error_norm,
 )
 from vsform.result import Result, atomic_path
-from vsform.scenario import Scenario, load_scenario
+from vsform.config.scenario import Scenario, load_scenario
 
 CASES = (
     "kinematic-connected",
@@ -202,7 +202,7 @@ def decay_finding(fid: str, claim: str, source: str, t: np.ndarray, i_fast: np.n
 
     Judged on two measures, and holds only if both agree: the time from each index's peak on the span
     until it stays below :data:`PEAK_END_FRACTION` of that peak (shorter is faster), and the exponential
-    rate fitted by :func:`vsform.metrics.decay_rate` over a window of the same length W after each
+    rate fitted by :func:`vsform.core.metrics.decay_rate` over a window of the same length W after each
     index's own peak, W running from the later of the two peaks to ``hi`` (larger is faster). The
     half-lives (time to 50 % of the peak) are reported as information only.
     """
@@ -314,7 +314,7 @@ def findings(results: dict[str, Result], baselines: dict[str, Result]) -> list[F
 
 def write_figures(results: dict[str, Result], out: Path) -> list[Path]:
     """The analogues of Figures 5-10 and 12-13 as PNG files in ``out``."""
-    from vsform import plot
+    from vsform.views import plot
 
     paths = []
     for law, (fc, fd, fi) in {"kinematic": ("05", "06", "07"), "dynamic": ("08", "09", "10")}.items():
@@ -348,7 +348,7 @@ class PaperRun:
 
     results: dict[str, Result]
     findings: list[Finding]
-    experiment: Any = None  # vsform.experiment.ExperimentReport, or None when not run
+    experiment: Any = None  # vsform.studies.experiment.ExperimentReport, or None when not run
 
 
 def run_paper(
@@ -360,12 +360,12 @@ def run_paper(
     """Run the six cases, write ``out/<case>/{trajectory,index}.csv`` and ``result.nc``, the figures and
     ``out/findings.json``; then (``experiment``) the Section-5 experiment with E-Puck robots in the loop
     (sampled control, camera noise and latency, wheel limits and quantisation, ideal plant and MuJoCo)
-    into ``out/experiment-epuck`` (see :func:`vsform.experiment.run_experiment`).
+    into ``out/experiment-epuck`` (see :func:`vsform.studies.experiment.run_experiment`).
 
-    ``simulate_case(name, scenario)`` runs one case (default :func:`vsform.simulate.simulate`); the
+    ``simulate_case(name, scenario)`` runs one case (default :func:`vsform.sim.integrate.simulate`); the
     command line passes one that shows progress.
     """
-    from vsform.simulate import simulate
+    from vsform.sim.integrate import simulate
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -386,7 +386,7 @@ def run_paper(
         tmp.write_text(json.dumps([asdict(f) for f in found], indent=2, default=float) + "\n")
     report = None
     if experiment:
-        from vsform.experiment import run_experiment
+        from vsform.studies.experiment import run_experiment
 
         report = run_experiment(out / "experiment-epuck", simulate_case=simulate_case)
     return PaperRun(results, found, report)

@@ -1,6 +1,6 @@
 """A physics-engine plant: differential-drive robots in MuJoCo (optional extra ``vsform[physics]``).
 
-Each robot is built from its :class:`~vsform.profiles.RobotProfile`: a free body (the chassis, its
+Each robot is built from its :class:`~vsform.config.profiles.RobotProfile`: a free body (the chassis, its
 mass and vertical inertia set so that the whole robot has the profile's -- or ``plant.mass`` /
 ``plant.inertia`` -- values), two wheels on hinge joints at +-L/2 on the axle, and two frictionless
 casters (front and rear, clear of the floor by 2.5 % of the wheel radius, so that the wheels carry the
@@ -34,9 +34,9 @@ from typing import Any
 import numpy as np
 
 from vsform.errors import ScenarioError, SimulationError
-from vsform.profiles import RobotProfile
-from vsform.realistic.drive import body_force, body_velocity, wheel_speeds
-from vsform.realistic.spec import Plant
+from vsform.config.profiles import RobotProfile
+from vsform.sim.drive import body_force, body_velocity, wheel_speeds
+from vsform.config.realistic import Plant
 
 #: The MuJoCo contact softness: time constant (a multiple of the step) and damping ratio.
 _SOLREF_STEPS = 2.0
@@ -194,7 +194,7 @@ def _yaw(q: np.ndarray) -> np.ndarray:
 
 
 class MujocoPlant:
-    """N differential-drive robots in MuJoCo, with the plant interface of :mod:`vsform.realistic.loop`.
+    """N differential-drive robots in MuJoCo, with the plant interface of :mod:`vsform.sim.sampled`.
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """The sampled-data closed loop: camera, controller, wheels and plant, on one timeline.
 
-The law is the paper's, evaluated by :meth:`vsform.system.System.evaluate` on the *measured* poses
+The law is the paper's, evaluated by :meth:`vsform.core.closed_loop.System.evaluate` on the *measured* poses
 every ``sample_period`` seconds; its output is held (zero-order hold) until the next command arrives.
 Between two events the plant's input is constant, so the ideal kinematic plant (10) is advanced by
 its exact solution (:func:`advance_kinematic`), the ideal dynamic plant (29) by the exact velocity and
@@ -25,18 +25,18 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from vsform.errors import SimulationError
-from vsform.formation import DesiredMotion, Formation
-from vsform.model import dynamic_unicycle
-from vsform.profiles import RobotProfile
-from vsform.realistic.drive import WheelModel
-from vsform.realistic.spec import Actuation, Sensing
-from vsform.system import Evaluation, System
+from vsform.core.formation import DesiredMotion, Formation
+from vsform.core.unicycle import dynamic_unicycle
+from vsform.config.profiles import RobotProfile
+from vsform.sim.drive import WheelModel
+from vsform.config.realistic import Actuation, Sensing
+from vsform.core.closed_loop import Evaluation, System
 from vsform.timebase import instants, time_key
 
 if TYPE_CHECKING:
     from vsform.result import Result
-    from vsform.scenario import Scenario
-    from vsform.simulate import SolverOptions
+    from vsform.config.scenario import Scenario
+    from vsform.sim.integrate import SolverOptions
 
 
 def realistic_loop_needed(scenario: Any) -> bool:
@@ -185,7 +185,7 @@ class IdealKinematicPlant:
 class IdealDynamicPlant(IdealKinematicPlant):
     """The dynamic unicycle (29) with true mass and inertia, driven by the held (F, tau).
 
-    With wheels (``wheels``: a :class:`~vsform.realistic.drive.WheelModel` whose robots have a
+    With wheels (``wheels``: a :class:`~vsform.sim.drive.WheelModel` whose robots have a
     ``max_wheel_speed``), a wheel at its speed limit gets no torque that would push it beyond (a motor
     cannot outrun its top speed): under constant (F, tau) each wheel's speed is linear in time, so
     :meth:`advance` splits the interval where a wheel reaches its limit and holds that wheel there, the
@@ -244,10 +244,10 @@ class IdealDynamicPlant(IdealKinematicPlant):
 
 def make_plant(scenario: Scenario, system: System) -> PlantModel:
     """The plant of a scenario: ideal (10)/(29) (the dynamic one with the profiles' wheel speed limits)
-    or MuJoCo (:mod:`vsform.physics`)."""
+    or MuJoCo (:mod:`vsform.sim.physics`)."""
     mass, inertia = true_mass_inertia(scenario, system)
     if scenario.plant.type == "mujoco":
-        from vsform.physics import MujocoPlant
+        from vsform.sim.physics import MujocoPlant
 
         profiles = [p for p in robot_profiles(scenario) if p is not None]
         return MujocoPlant(profiles, system.initial_state, scenario.plant, system.law, mass, inertia)
@@ -261,7 +261,7 @@ def make_plant(scenario: Scenario, system: System) -> PlantModel:
 class DesiredTable:
     """The desired motion (12)-(13) at known sampling instants, computed in vectorised chunks.
 
-    ``at(k)`` is the :class:`~vsform.formation.DesiredMotion` at ``times[k]`` alone (n_t = 1), the
+    ``at(k)`` is the :class:`~vsform.core.formation.DesiredMotion` at ``times[k]`` alone (n_t = 1), the
     same numbers as ``formation.desired(times[k:k + 1])``.
     """
 
@@ -286,19 +286,19 @@ class DesiredTable:
 
 ControlStep = Callable[[int, float, np.ndarray, DesiredMotion], Evaluation]
 """The law at control instant ``k`` (time ``t``) from the measured states (N, k) and the desired motion
-there (n_t = 1): an :class:`~vsform.system.Evaluation` whose ``v``, ``omega`` (kinematic) or ``force``,
+there (n_t = 1): an :class:`~vsform.core.closed_loop.Evaluation` whose ``v``, ``omega`` (kinematic) or ``force``,
 ``torque`` (dynamic) are the commands."""
 
 
 def control_step(scenario: Scenario, system: System, control_t: np.ndarray) -> ControlStep:
     """The law the sampled loop runs at its control instants ``control_t``.
 
-    Hook for :mod:`vsform.network`: a scenario with a ``network`` (or a ``leader_follower`` baseline)
-    gets :func:`vsform.network.networked_control`, in which each robot evaluates the law from its own
+    Hook for :mod:`vsform.sim.network`: a scenario with a ``network`` (or a ``leader_follower`` baseline)
+    gets :func:`vsform.sim.network.networked_control`, in which each robot evaluates the law from its own
     measured state and the messages its neighbours' channels delivered; otherwise
     :meth:`System.evaluate` on the measured states of all robots.
     """
-    from vsform.network import networked_control, uses_network
+    from vsform.sim.network import networked_control, uses_network
 
     if uses_network(scenario):
         return networked_control(scenario, system, control_t)  # type: ignore[no-any-return]
@@ -315,11 +315,11 @@ def simulate_realistic(
 
     With a ``sample_period``: the sampled-data loop of :func:`simulate_sampled`. Without one (only
     ``plant.mass``/``inertia`` differing from the law's values): the continuous closed loop with the
-    mismatched dynamic plant, by the core integrator (``options`` as in :func:`vsform.simulate.simulate`).
+    mismatched dynamic plant, by the core integrator (``options`` as in :func:`vsform.sim.integrate.simulate`).
     """
     if scenario.sample_period is not None:
         return simulate_sampled(scenario, progress=progress)
-    from vsform.simulate import SolverOptions, integrate, output_grid, record
+    from vsform.sim.integrate import SolverOptions, integrate, output_grid, record
 
     system = System.from_scenario(scenario)
     mass, inertia = true_mass_inertia(scenario, system)
@@ -355,7 +355,7 @@ def simulate_sampled(
     SimulationError
         If the state becomes non-finite or a desired speed vanishes.
     """
-    from vsform.simulate import output_grid
+    from vsform.sim.integrate import output_grid
 
     system = System.from_scenario(scenario)
     n, k = system.n_robots, system.state_size
@@ -454,7 +454,7 @@ def simulate_sampled(
     info = {"loop": "sampled", "plant": scenario.plant.type, "sample_period": h, **counts}
     if isinstance(plant, IdealDynamicPlant):
         info["wheel_speed_limited"] = plant.speed_limited
-    if hasattr(control, "report"):  # the network's counts (vsform.network)
+    if hasattr(control, "report"):  # the network's counts (vsform.sim.network)
         info["network"] = control.report()
     return pack_result(system, grid, out_state, out_vel, out_input, scenario.to_dict(), info)
 

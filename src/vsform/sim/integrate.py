@@ -12,8 +12,8 @@ from scipy.integrate import ODEintWarning, odeint, solve_ivp
 
 from vsform.errors import SimulationError
 from vsform.result import Result
-from vsform.scenario import Scenario
-from vsform.system import System
+from vsform.config.scenario import Scenario
+from vsform.core.closed_loop import System
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ def simulate(
     Parameters
     ----------
     scenario : Scenario
-        The scenario (see :mod:`vsform.scenario`).
+        The scenario (see :mod:`vsform.config.scenario`).
     options : SolverOptions, optional
         Overrides ``scenario.integrator``.
     progress : callable(t, duration), optional
@@ -67,10 +67,10 @@ def simulate(
         If the solver fails, the state becomes non-finite, or a desired speed vanishes (names the time
         and the robot).
     """
-    from vsform.realistic.loop import realistic_loop_needed, simulate_realistic
+    from vsform.sim.sampled import realistic_loop_needed, simulate_realistic
 
     if getattr(scenario, "leader_follower", None) is not None and scenario.sample_period is None:
-        from vsform.baselines import simulate_leader_follower  # the baseline in continuous time
+        from vsform.sim.baselines import simulate_leader_follower  # the baseline in continuous time
 
         return simulate_leader_follower(scenario, options=options, progress=progress)
     if realistic_loop_needed(scenario):  # sample_period / robot profiles / plant of its own

@@ -1,6 +1,6 @@
 """A scenario turned into numbers: the formation, the gains, the graph and the closed loop.
 
-:class:`System` holds everything the laws need, built once from a :class:`~vsform.scenario.Scenario`.
+:class:`System` holds everything the laws need, built once from a :class:`~vsform.config.scenario.Scenario`.
 :meth:`System.evaluate` is the closed loop of all robots -- desired motion (12)-(13), errors (14),
 rates (15)/(33), the law (16) or (36), the model (10) or (29) -- vectorised over robots and over time,
 so the ODE right-hand side and the recorded outputs are computed by the same code.
@@ -12,19 +12,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsform.control import (
+from vsform.core.law import (
     DynamicGains,
     GainMatrices,
     TrackingGains,
     coupled_sums,
     formation_law,
 )
-from vsform.formation import DesiredMotion, Formation, Shape
-from vsform.graph import Graph
-from vsform.model import dynamic_unicycle, kinematic_unicycle
-from vsform.reference import PathReference, Reference, UnicycleReference
-from vsform.scenario import PathCentre, Scenario, constant_value
-from vsform.tracking_error import tracking_error, tracking_error_rate
+from vsform.core.formation import DesiredMotion, Formation, Shape
+from vsform.core.graph import Graph
+from vsform.core.unicycle import dynamic_unicycle, kinematic_unicycle
+from vsform.core.reference import PathReference, Reference, UnicycleReference
+from vsform.config.scenario import PathCentre, Scenario, constant_value
+from vsform.core.tracking import tracking_error, tracking_error_rate
 
 
 @dataclass(frozen=True)
@@ -173,7 +173,7 @@ def build_graph(sc: Scenario) -> Graph:
     """The communication graph of a scenario: its topology, then its explicit edges (overriding gains)."""
     g = sc.graph
     n = sc.n_robots
-    from vsform.graph import topology_edges
+    from vsform.core.graph import topology_edges
 
     base = topology_edges(
         g.topology, n, rows=g.rows, radius=g.radius, seed=g.seed if g.seed is not None else sc.seed,

@@ -99,7 +99,7 @@ def progress_runner(label: str) -> Callable[[str, Any], Any]:
     """A simulate_case callable that shows a progress bar per case (rich; works without a terminal)."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from vsform.simulate import simulate
+    from vsform.sim.integrate import simulate
 
     def run(name: str, sc: Any) -> Any:
         with Progress(TextColumn(f"{label} {name:<24}"), BarColumn(), TextColumn("t = {task.fields[t]:>7.1f} s"),
@@ -124,13 +124,13 @@ def paper(
     Section-5 experiment with E-Puck robots in the loop (experiment-epuck/)."""
 
     def body() -> int:
-        from vsform.paper import run_paper
+        from vsform.studies.paper import run_paper
 
         t0 = time.perf_counter()
         run = run_paper(out, simulate_case=progress_runner("simulating"))
         found = run.findings
         if html_report:
-            from vsform.report import write_report
+            from vsform.views.report import write_report
 
             for case, r in run.results.items():
                 write_report(r, out / case)
@@ -161,7 +161,7 @@ def report(
     """Write DIR/report.html: a self-contained interactive report of a saved run (no network needed)."""
 
     def body() -> int:
-        from vsform.report import report_directory
+        from vsform.views.report import report_directory
 
         path = report_directory(directory)
         out_console.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
@@ -312,11 +312,11 @@ def _write_summary_and_views(tmp: Path, result: Any, report: Any, summary: dict[
     """The parts of a run directory that `run` and `launch` share: summary.json, figures/, report.html."""
     (tmp / "summary.json").write_text(json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n", encoding="utf-8")
     if figures:
-        from vsform.plot import standard_figures
+        from vsform.views.plot import standard_figures
 
         standard_figures(result, tmp / "figures")
     if html_report:
-        from vsform.report import write_report
+        from vsform.views.report import write_report
 
         write_report(result, tmp, report)
 
@@ -330,7 +330,7 @@ def _decay(t: Any, s: Any, t0: float, t1: float) -> dict[str, Any]:
     rate instead of flipping its sign."""
     import numpy as np
 
-    from vsform.metrics import decay_rate, time_below
+    from vsform.core.metrics import decay_rate, time_below
 
     m = (t >= t0) & (t <= t1)
     ts, ss = t[m], s[m]
@@ -352,7 +352,7 @@ def run_summary(result: Any, report: Any, source: str, overrides: list[str], wal
     """The metrics of a run (index (43), per-robot errors (14), decay estimates) and its check report."""
     import numpy as np
 
-    from vsform.metrics import formation_index, tracking_error_norm
+    from vsform.core.metrics import formation_index, tracking_error_norm
 
     t = result.t
     index = formation_index(result)
@@ -415,9 +415,9 @@ def run_command(
     """
 
     def body() -> int:
-        from vsform.conditions import check
-        from vsform.scenario import load_scenario
-        from vsform.simulate import simulate
+        from vsform.core.conditions import check
+        from vsform.config.scenario import load_scenario
+        from vsform.sim.integrate import simulate
 
         overrides = list(set_ or [])
         sc = load_scenario(scenario, overrides)
@@ -468,8 +468,8 @@ def check_command(
     """
 
     def body() -> int:
-        from vsform.conditions import check
-        from vsform.scenario import load_scenario
+        from vsform.core.conditions import check
+        from vsform.config.scenario import load_scenario
 
         sc = load_scenario(scenario, list(set_ or []))
         report = check(sc)
@@ -503,7 +503,7 @@ def plot_command(
     """Re-draw the figures of a saved run (paths, index I(t), errors, inputs) from its result.nc."""
 
     def body() -> int:
-        from vsform.plot import standard_figures
+        from vsform.views.plot import standard_figures
         from vsform.result import load_result
 
         result = load_result(_result_file(directory))
@@ -529,7 +529,7 @@ def animate_command(
     """Animate a saved run: the robots, their desired places, the virtual structure and I(t)."""
 
     def body() -> int:
-        from vsform.animate import FORMATS, animate
+        from vsform.views.animate import FORMATS, animate
         from vsform.result import load_result
 
         if fmt is not None and fmt not in FORMATS:
@@ -560,7 +560,7 @@ def new_command(
 
     def body() -> int:
         from vsform.result import atomic_path
-        from vsform.scenario import STARTER_TOML, STARTER_YAML
+        from vsform.config.scenario import STARTER_TOML, STARTER_YAML
 
         if file.suffix.lower() not in (".yaml", ".yml", ".toml"):
             raise ScenarioError(f"{file}: expected a name ending in .yaml, .yml or .toml (the format is taken from "
@@ -625,7 +625,7 @@ def sweep_command(
         out_console.print(f"{res.total} runs: {res.ran} run now, {res.skipped} done before, {res.diverged} diverged; "
                           f"table {tables}", highlight=False, soft_wrap=True)
         if html_report:
-            from vsform.report import write_sweep_report
+            from vsform.views.report import write_sweep_report
 
             page = write_sweep_report(res.table_csv, target / "sweep-report.html", title=f"sweep {spec.name}")
             out_console.print(f"wrote {page}", highlight=False, soft_wrap=True)
@@ -693,11 +693,11 @@ def launch_command(
     """
 
     def body() -> int:
-        from vsform.conditions import check
+        from vsform.core.conditions import check
         from vsform.result import load_result
         from vsform.runtime.config import Faults
         from vsform.runtime.launch import LaunchOptions, check_launchable, connect_hint, launch
-        from vsform.scenario import load_scenario
+        from vsform.config.scenario import load_scenario
 
         if clock not in ("lockstep", "realtime"):
             raise ScenarioError(f"--clock: expected lockstep or realtime; got {clock!r}")

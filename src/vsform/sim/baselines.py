@@ -33,7 +33,7 @@ straight path l_d, psi_d are constant, Desai et al.'s setting). A leader (a robo
 own) tracks its own desired trajectory with the tracking law (16), couplings zero.
 
 The follower needs its leader's pose and velocity (v_L, omega_L). In the sampled loop they come in the
-leader's messages over the link leader -> follower (:mod:`vsform.network`: delay, loss, failures),
+leader's messages over the link leader -> follower (:mod:`vsform.sim.network`: delay, loss, failures),
 robots processed leaders first, so that with a perfect link a follower uses its leader's pose and input
 of the same instant. ``predict: true`` dead-reckons the leader's pose over the message's age with the
 unicycle closed form at its sent velocity. A follower whose leader is silent beyond ``network.timeout``
@@ -54,17 +54,17 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 if TYPE_CHECKING:
-    from vsform.control import GainMatrices
-    from vsform.formation import DesiredMotion
+    from vsform.core.law import GainMatrices
+    from vsform.core.formation import DesiredMotion
     from vsform.result import Result
-    from vsform.simulate import SolverOptions
-    from vsform.system import Evaluation, System
+    from vsform.sim.integrate import SolverOptions
+    from vsform.core.closed_loop import Evaluation, System
 
 RobotRef = int | str
 
 
 class LeaderFollower(BaseModel):
-    """The leader-follower baseline (Desai et al. 2001, see :mod:`vsform.baselines`) instead of the coupled law."""
+    """The leader-follower baseline (Desai et al. 2001, see :mod:`vsform.sim.baselines`) instead of the coupled law."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
 
@@ -211,9 +211,9 @@ def leader_follower_inputs(
 # ------------------------------------------------------------------------------------ continuous closed loop
 @dataclass(frozen=True)
 class LeaderFollowerLoop:
-    """The closed loop of a :class:`~vsform.system.System`'s robots under the leader-follower law
-    (leaders: the tracking law (16)). It offers what :func:`vsform.simulate.integrate` and
-    :func:`vsform.simulate.record` use of a System: ``evaluate`` and the sizes, names, initial state, jumps.
+    """The closed loop of a :class:`~vsform.core.closed_loop.System`'s robots under the leader-follower law
+    (leaders: the tracking law (16)). It offers what :func:`vsform.sim.integrate.integrate` and
+    :func:`vsform.sim.integrate.record` use of a System: ``evaluate`` and the sizes, names, initial state, jumps.
     """
 
     system: System
@@ -224,7 +224,7 @@ class LeaderFollowerLoop:
 
     @classmethod
     def of(cls, system: System, sc: Any) -> LeaderFollowerLoop:
-        from vsform.control import GainMatrices
+        from vsform.core.law import GainMatrices
 
         leaders = leader_of(sc)
         return cls(system, leaders, levels_of(leaders), sc.leader_follower,
@@ -241,10 +241,10 @@ class LeaderFollowerLoop:
     def evaluate(self, t: np.ndarray, state: np.ndarray, desired: DesiredMotion | None = None) -> Evaluation:
         """The closed loop at times t (n_t,) for states (n_t, N, 3): leaders' (16), then followers' law
         level by level (each follower uses its leader's current pose and input)."""
-        from vsform.control import coupled_sums, kinematic_inputs
-        from vsform.model import kinematic_unicycle
-        from vsform.system import Evaluation
-        from vsform.tracking_error import tracking_error, tracking_error_rate
+        from vsform.core.law import coupled_sums, kinematic_inputs
+        from vsform.core.unicycle import kinematic_unicycle
+        from vsform.core.closed_loop import Evaluation
+        from vsform.core.tracking import tracking_error, tracking_error_rate
 
         d = self.system.formation.desired(t) if desired is None else desired
         err = tracking_error(state[..., :3], d.x, d.y, d.theta)
@@ -262,8 +262,8 @@ def simulate_leader_follower(
     sc: Any, *, options: SolverOptions | None = None, progress: Callable[[float, float], None] | None = None
 ) -> Result:
     """The leader-follower baseline in continuous time (no ``sample_period``), by the core integrator."""
-    from vsform.simulate import SolverOptions, integrate, output_grid, record
-    from vsform.system import System
+    from vsform.sim.integrate import SolverOptions, integrate, output_grid, record
+    from vsform.core.closed_loop import System
 
     system = cast("System", LeaderFollowerLoop.of(System.from_scenario(sc), sc))
     if options is None:
@@ -280,10 +280,10 @@ def simulate_leader_follower(
 # ------------------------------------------------------------------------------------- over the network
 class LeaderFollowerOverNetwork:
     """The leader-follower law at each control instant, the leader's pose and velocity coming in its
-    messages over the link leader -> follower (a :data:`vsform.realistic.loop.ControlStep`)."""
+    messages over the link leader -> follower (a :data:`vsform.sim.sampled.ControlStep`)."""
 
     def __init__(self, sc: Any, system: System, control_t: np.ndarray) -> None:
-        from vsform.network import Links, Network, deliver
+        from vsform.sim.network import Links, Network, deliver
 
         net: Network = sc.network if sc.network is not None else Network()
         self._system = system
@@ -307,11 +307,11 @@ class LeaderFollowerOverNetwork:
         return self._deliveries
 
     def __call__(self, k: int, t: float, measured: np.ndarray, desired: DesiredMotion) -> Evaluation:
-        from vsform.control import coupled_sum_local, kinematic_inputs
-        from vsform.model import kinematic_unicycle
-        from vsform.realistic.loop import advance_kinematic
-        from vsform.system import Evaluation
-        from vsform.tracking_error import tracking_error, tracking_error_rate
+        from vsform.core.law import coupled_sum_local, kinematic_inputs
+        from vsform.core.unicycle import kinematic_unicycle
+        from vsform.sim.sampled import advance_kinematic
+        from vsform.core.closed_loop import Evaluation
+        from vsform.core.tracking import tracking_error, tracking_error_rate
 
         d = desired
         state = measured[None]

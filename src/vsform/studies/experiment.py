@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from vsform.metrics import first_perturbation, formation_index, time_below, tracking_error_norm
+from vsform.core.metrics import first_perturbation, formation_index, time_below, tracking_error_norm
 from vsform.result import Result, atomic_path
-from vsform.scenario import Scenario, scenario_from_dict
+from vsform.config.scenario import Scenario, scenario_from_dict
 
 PLANTS = ("ideal", "sampled", "mujoco")
 GRAPHS = ("uncoupled", "coupled")
@@ -48,8 +48,8 @@ class LabSetup:
     drop : probability that a robot is missing from a frame
     command_latency : Bluetooth delay [s]
     loss : probability that a command is lost
-    saturation : wheel-limit policy (see :class:`vsform.realistic.spec.Actuation`)
-    profile : robot profile name (:mod:`vsform.profiles`)
+    saturation : wheel-limit policy (see :class:`vsform.config.realistic.Actuation`)
+    profile : robot profile name (:mod:`vsform.config.profiles`)
     """
 
     sample_period: float = 0.04
@@ -85,7 +85,7 @@ def lab_scenario(base: Scenario, lab: LabSetup, plant: str, name: str) -> Scenar
 
 def experiment_scenarios(lab: LabSetup = LabSetup(), *, mujoco: bool = True) -> dict[str, Scenario]:
     """The cases ``<plant>-<graph>`` of the study, ideal ones from the shipped paper scenarios."""
-    from vsform import paper
+    from vsform.studies import paper
 
     out: dict[str, Scenario] = {}
     for graph in GRAPHS:
@@ -241,7 +241,7 @@ def experiment_claims(rows: dict[str, dict[str, Any]], results: dict[str, Result
     :data:`vsform.paper.SHARE_MIN` of the samples before the perturbation and after the perturbation-peak
     window (:func:`vsform.paper.peak_window`); "recovery": faster decay on both of
     :func:`vsform.paper.decay_finding`'s measures (time to 5 % of the peak and fitted rate)."""
-    from vsform.paper import decay_finding, larger_finding, peak_window
+    from vsform.studies.paper import decay_finding, larger_finding, peak_window
 
     claims = []
     plants = [p for p in PLANTS if f"{p}-coupled" in rows]
@@ -294,7 +294,7 @@ def write_figures(results: dict[str, Result], out: Path) -> list[Path]:
     """The analogues of Figure 12 (paths) and Figure 13 (index) for every plant of ``results``."""
     import matplotlib.pyplot as plt
 
-    from vsform import plot
+    from vsform.views import plot
 
     plants = [p for p in PLANTS if f"{p}-coupled" in results]
     t_p, _ = first_perturbation(results[f"{plants[0]}-coupled"])
@@ -349,10 +349,10 @@ def run_experiment(
     out : output directory
     lab : the laboratory's assumed numbers
     mujoco : include the MuJoCo plant (default: when mujoco is installed)
-    simulate_case : ``simulate_case(name, scenario)`` runs one case (default :func:`vsform.simulate.simulate`)
+    simulate_case : ``simulate_case(name, scenario)`` runs one case (default :func:`vsform.sim.integrate.simulate`)
     mismatch : also run :func:`mismatch_study` into ``out`` (``mismatch.{json,md}``, ``mismatch-errors.png``)
     """
-    from vsform.simulate import simulate
+    from vsform.sim.integrate import simulate
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -392,7 +392,7 @@ def aligned_dynamic_scenario(base: Scenario, mass: float, inertia: float, gains:
     """``base`` with the dynamic law (36), model values ``mass``, ``inertia``, gains (c^vx, c^vv, c^omega),
     every robot starting exactly on its desired trajectory (pose and (v_d, omega_d)), no perturbation:
     with a matched plant the errors (14) stay zero, so whatever appears is the mismatch's doing."""
-    from vsform.system import System
+    from vsform.core.closed_loop import System
 
     d = base.to_dict()
     d.update(law="dynamic", duration=duration, perturbations=[], tracking_only=False,
@@ -423,9 +423,9 @@ def mismatch_study(
     Returns ``{"<what>-<rho>": {max tracking error [m], mean I over the last 10 s [m^2], max |ve|}}``;
     with ``out`` also writes ``mismatch.json``, ``mismatch.md`` and ``mismatch-errors.png`` there.
     """
-    from vsform import paper
-    from vsform.profiles import EPUCK
-    from vsform.simulate import simulate
+    from vsform.studies import paper
+    from vsform.config.profiles import EPUCK
+    from vsform.sim.integrate import simulate
 
     base = aligned_dynamic_scenario(paper.section5(True), EPUCK.mass, EPUCK.inertia, (15.0, 15.0, 15.0), duration)
     d = base.to_dict()
@@ -455,7 +455,7 @@ def mismatch_study(
     if out is not None:
         import matplotlib.pyplot as plt
 
-        from vsform import plot
+        from vsform.views import plot
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ import sympy as sp
 from vsform.angle import AngleContinuation
 from vsform.errors import ScenarioError, SimulationError
 from vsform.expr import TimeFunction
-from vsform.reference import Reference
+from vsform.core.reference import Reference
 
 Expr: TypeAlias = str | float | sp.Expr
 

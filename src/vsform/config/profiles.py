@@ -2,7 +2,7 @@
 
 A profile gives what the laws (16)/(36) do not know about a real robot: wheel radius and axle length
 (the map between (v, omega) and wheel speeds), per-wheel speed and torque limits, the stepper
-resolution, and mass, inertia and body size (for the physics-engine plant, :mod:`vsform.physics`).
+resolution, and mass, inertia and body size (for the physics-engine plant, :mod:`vsform.sim.physics`).
 
 The built-in ``epuck`` profile is the e-puck of the paper's Section 5 (Mondada and Bonani 2007), from
 public specifications: wheel diameter 41 mm, axle (wheel separation) 53 mm, stepper motors with 1000
@@ -13,7 +13,7 @@ J = m R^2 / 2 = 9.8e-5 kg m^2. The wheel mass and width (5 g, 4 mm) and the moto
 inertia reflected to each wheel axle (2e-5 kg m^2; a small stepper rotor of 1e-8 to 1e-7 kg m^2 reflects
 2.5e-5 to 2.5e-4 through 50:1) are guesses that only the physics plant uses; with them the MuJoCo
 e-puck's effective mass and inertia for (29) are 0.26 kg and 1.7e-4 kg m^2 (see
-:func:`vsform.physics.effective_mass_inertia`). No published stall torque is used: ``max_wheel_torque``
+:func:`vsform.sim.physics.effective_mass_inertia`). No published stall torque is used: ``max_wheel_torque``
 is unset.
 
 In a scenario a profile is given by name (``profile: epuck``), by name with changes

@@ -26,7 +26,7 @@ The table's parameter columns are ``case`` and the grid's and samples' keys, its
 (:func:`coerce_number`). ``metrics.after`` must lie within every run's duration (checked before any run).
 
 Keys are the scenario's key paths, exactly as ``vsform run --set`` takes them
-(:func:`vsform.scenario.apply_overrides`: ``robots[2].gains.c_x``, ``graph.edges[1].ct_x``...).
+(:func:`vsform.config.scenario.apply_overrides`: ``robots[2].gains.c_x``, ``graph.edges[1].ct_x``...).
 
 Seeds: the seed of repeat r (numbered from 1, as in the table) = ``SeedSequence(seed, spawn_key=(SEED_STREAM,
 r - 1))``'s first word (:func:`derived_seed`), the same for every
@@ -49,7 +49,7 @@ LocalCluster on 127.0.0.1 (optional extra ``[cluster]``); the unit of work sent 
 
 Engines (the ``engine`` key, :class:`EngineSpec`): which simulator runs each run.
 
-- ``adaptive``: every run by :func:`vsform.simulate.simulate` (the scenario's own ``integrator``), one
+- ``adaptive``: every run by :func:`vsform.sim.integrate.simulate` (the scenario's own ``integrator``), one
   run per unit of work. Never batched.
 - ``ensemble``: every run by the fixed-step engine :mod:`vsform.engine` (RK4 of step ``engine.step``),
   runs of one structure -- the same number of robots, law, graph edges, duration and output step --
@@ -286,7 +286,7 @@ class RunTask:
 @dataclass(frozen=True)
 class BatchTask:
     """A unit of work: runs of one structure for the fixed-step engine (``engine`` set, advanced together
-    as one :class:`vsform.engine.Ensemble`), or one run for :func:`vsform.simulate.simulate` (``engine``
+    as one :class:`vsform.engine.Ensemble`), or one run for :func:`vsform.sim.integrate.simulate` (``engine``
     None). Picklable and self-contained, like :class:`RunTask`."""
 
     specs: tuple[RunSpec, ...]
@@ -324,7 +324,7 @@ def load_sweep(path: str | Path) -> tuple[Sweep, dict[str, Any], str]:
     ScenarioError
         Naming the file, the field path and the rule.
     """
-    from vsform.scenario import format_validation_error, read_scenario_data
+    from vsform.config.scenario import format_validation_error, read_scenario_data
 
     p = Path(path)
     data = read_scenario_data(p)
@@ -413,7 +413,7 @@ def check_metrics(sweep: Sweep, specs: Sequence[RunSpec], durations: Sequence[fl
 
 def _scenario(spec: RunSpec, base: dict[str, Any], source: str) -> Any:
     """The scenario of a planned run; a ScenarioError names the run."""
-    from vsform.scenario import scenario_from_dict
+    from vsform.config.scenario import scenario_from_dict
 
     try:
         return scenario_from_dict(base, source, spec.overrides)
@@ -423,7 +423,7 @@ def _scenario(spec: RunSpec, base: dict[str, Any], source: str) -> Any:
 
 @dataclass(frozen=True)
 class Route:
-    """Where one run goes: ``structure`` None for :func:`vsform.simulate.simulate`; else the key of its
+    """Where one run goes: ``structure`` None for :func:`vsform.sim.integrate.simulate`; else the key of its
     structure (runs with equal keys can share an ensemble), its output's size in bytes (states and what is
     recorded from them, about 24 float64 per robot and output sample) and its validated scenario (the
     planner validates every run, so the workers need not build the scenarios again; None past
@@ -449,7 +449,7 @@ def route(
     """
     from vsform.engine.ensemble import check_supported, unsupported_features
     from vsform.engine.fixed import _multiple, output_times
-    from vsform.system import build_graph
+    from vsform.core.closed_loop import build_graph
 
     eng = sweep.engine
     out: list[Route] = []
@@ -557,7 +557,7 @@ def run_metrics(result: Any, options: MetricOptions) -> dict[str, float]:
         If no output sample lies at or after ``after`` (a ``metrics.after`` past the run's duration, which
         :func:`plan` refuses before any run starts).
     """
-    from vsform.metrics import formation_index, integral, peak, tracking_error_norm
+    from vsform.core.metrics import formation_index, integral, peak, tracking_error_norm
 
     t = np.asarray(result.t)
     jumps = [p["time"] for p in result.scenario.get("perturbations", [])]
@@ -590,8 +590,8 @@ def run_metrics(result: Any, options: MetricOptions) -> dict[str, float]:
 
 def run_one(task: RunTask) -> dict[str, Any]:
     """Run one planned run (in a worker): simulate, measure, return its record (plain data)."""
-    from vsform.scenario import scenario_from_dict
-    from vsform.simulate import simulate
+    from vsform.config.scenario import scenario_from_dict
+    from vsform.sim.integrate import simulate
 
     spec = task.spec
     t0 = time.perf_counter()
@@ -621,7 +621,7 @@ def _record(spec: RunSpec, status: str, error: str | None, metrics: dict[str, fl
 class Recorded:
     """What :func:`run_metrics` reads of a :class:`~vsform.result.Result`, for runs of the fixed-step engine:
     ``t`` (n_t,), ``pose`` (n_t, N, 3), ``place`` (n_t, N, 2), ``error`` (n_t, N, 3) Eq. (14), ``scenario``
-    (resolved dict), ``info``. The arrays are those :func:`vsform.simulate.record` puts in a Result (the
+    (resolved dict), ``info``. The arrays are those :func:`vsform.sim.integrate.record` puts in a Result (the
     same functions on the same states; tests/test_sweep.py holds them equal), without the rest of the
     closed loop, and the desired motion of members that share a formation is evaluated once."""
 
@@ -645,7 +645,7 @@ def ensemble_recorded(scenarios: Sequence[Any], options: Any) -> list[Recorded]:
         If a scenario uses a key the engine does not implement, or the structures differ.
     """
     from vsform.engine import Ensemble, run_ensemble
-    from vsform.tracking_error import tracking_error
+    from vsform.core.tracking import tracking_error
 
     ens = Ensemble.from_scenarios(scenarios)
     out = run_ensemble(ens, options)
@@ -675,7 +675,7 @@ def run_batch(task: BatchTask) -> list[dict[str, Any]]:
     """
     if task.engine is None:
         return [run_one(RunTask(spec, task.base, task.source, task.metrics)) for spec in task.specs]
-    from vsform.scenario import scenario_from_dict
+    from vsform.config.scenario import scenario_from_dict
 
     t0 = time.perf_counter()
     scenarios = (list(task.scenarios) if task.scenarios
@@ -1038,7 +1038,7 @@ def report_runs(path: str | Path, out: str | Path, run_ids: Sequence[str]) -> li
     """Simulate named runs of a sweep again and write ``out/reports/<run_id>/{result.nc, report.html}``.
 
     The runs are rebuilt from the sweep file exactly as planned (same overrides and derived seed) and
-    simulated with :func:`vsform.simulate.simulate`; for a sweep whose runs went to the fixed-step engine
+    simulated with :func:`vsform.sim.integrate.simulate`; for a sweep whose runs went to the fixed-step engine
     the re-run differs from the table's row by the integration error only.
 
     Raises
@@ -1046,8 +1046,8 @@ def report_runs(path: str | Path, out: str | Path, run_ids: Sequence[str]) -> li
     ScenarioError
         If a run id is not in the sweep's plan (the message lists a few that are).
     """
-    from vsform.report import write_report
-    from vsform.simulate import simulate
+    from vsform.views.report import write_report
+    from vsform.sim.integrate import simulate
 
     sweep, base, source = load_sweep(path)
     specs = {s.run_id: s for s in plan(sweep, base, source, path=path)}

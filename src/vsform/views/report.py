@@ -9,7 +9,7 @@ request when opened (plotly.js is embedded, ``include_plotlyjs=True``):
   play/pause;
 * the formation index I(t) of Eq. (43), each robot's position error ||(xe, ye)|| and heading error
   thetae of Eq. (14), with a time cursor driven by the same slider (a click on these plots moves it);
-* the check report of Theorem 3.1 / 3.2 (:func:`vsform.conditions.check`), a few metrics and the
+* the check report of Theorem 3.1 / 3.2 (:func:`vsform.core.conditions.check`), a few metrics and the
   resolved scenario itself.
 
 Long runs are decimated so that the file stays small: at most ``ReportLimits.max_frames`` animation
@@ -38,7 +38,7 @@ import numpy as np
 import yaml
 
 from vsform.errors import ScenarioError, VsformError
-from vsform.metrics import formation_index, tracking_error_norm
+from vsform.core.metrics import formation_index, tracking_error_norm
 from vsform.result import Result, atomic_path, load_result, plain_data
 
 REPORT_NAME = "report.html"
@@ -189,8 +189,8 @@ def graph_edges(scenario: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np
     """The communication graph of a resolved scenario: 0-based edges (E, 2), whether each carries a
     coupling (E,) (False for every edge of a tracking-only scenario), and the gains (E, 3)
     (ct_x, ct_y, ct_theta)."""
-    from vsform.scenario import scenario_from_dict
-    from vsform.system import build_graph
+    from vsform.config.scenario import scenario_from_dict
+    from vsform.core.closed_loop import build_graph
 
     sc = scenario_from_dict(dict(scenario), "result.scenario")
     g = build_graph(sc)
@@ -200,7 +200,7 @@ def graph_edges(scenario: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np
 
 
 def check_dict(check_report: Any) -> dict[str, Any] | None:
-    """A check report as plain data: a :class:`~vsform.conditions.CheckReport`, its ``to_dict()``, or a
+    """A check report as plain data: a :class:`~vsform.core.conditions.CheckReport`, its ``to_dict()``, or a
     summary (as in ``summary.json``) holding one under ``check`` / ``check_report`` / ``conditions``."""
     if check_report is None:
         return None
@@ -680,7 +680,7 @@ def build_report(
     Parameters
     ----------
     result : the run
-    check_report : a :class:`~vsform.conditions.CheckReport`, its ``to_dict()``, or a summary holding one
+    check_report : a :class:`~vsform.core.conditions.CheckReport`, its ``to_dict()``, or a summary holding one
         (``summary.json``); None computes it from ``result.scenario``
     metrics : extra numbers to show (e.g. the ``metrics`` of ``summary.json``), name -> value
     limits : how much of a long run goes in (frames, points)
@@ -742,8 +742,8 @@ def _resolve_check(result: Result, check_report: Any) -> tuple[dict[str, Any] | 
         return report, "" if report is not None else "the check report given is not one vsform wrote"
     if not result.scenario:
         return None, "no scenario recorded: the conditions were not checked"
-    from vsform.conditions import check
-    from vsform.scenario import scenario_from_dict
+    from vsform.core.conditions import check
+    from vsform.config.scenario import scenario_from_dict
 
     try:
         return check(scenario_from_dict(dict(result.scenario), "result.scenario")).to_dict(), ""

@@ -17,7 +17,7 @@ from typing import Any, Literal
 import numpy as np
 
 from vsform.errors import ScenarioError
-from vsform.metrics import formation_index
+from vsform.core.metrics import formation_index
 from vsform.result import Result, atomic_path
 
 FORMATS = ("mp4", "gif")
@@ -89,7 +89,7 @@ class _Frames:
         import matplotlib.pyplot as plt
         from matplotlib.patches import Polygon
 
-        from vsform.plot import _color
+        from vsform.views.plot import _color
 
         self.result = result
         self.idx = idx

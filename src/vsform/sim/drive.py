@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsform.profiles import RobotProfile
-from vsform.realistic.spec import SaturationPolicy
+from vsform.config.profiles import RobotProfile
+from vsform.config.realistic import SaturationPolicy
 
 
 def wheel_speeds(v: np.ndarray, omega: np.ndarray, r: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

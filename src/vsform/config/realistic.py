@@ -1,7 +1,7 @@
 """Scenario keys of the realistic loop: ``sample_period``, ``sensing``, ``actuation``, ``plant``.
 
-These pydantic models are the schema; :mod:`vsform.realistic.loop` runs them. They import nothing of
-the scenario module, so that :mod:`vsform.scenario` can use them as field types.
+These pydantic models are the schema; :mod:`vsform.sim.sampled` runs them. They import nothing of
+the scenario module, so that :mod:`vsform.config.scenario` can use them as field types.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sps
 
-from vsform.graph import Graph
+from vsform.core.graph import Graph
 
 
 @dataclass(frozen=True)

@@ -19,9 +19,9 @@ from scipy.ndimage import maximum_filter1d
 
 from vsform.errors import SimulationError
 from vsform.result import plain_data
-from vsform.scenario import Scenario
-from vsform.simulate import output_grid
-from vsform.system import System
+from vsform.config.scenario import Scenario
+from vsform.sim.integrate import output_grid
+from vsform.core.closed_loop import System
 
 PE_GEOMETRIC_MEAN_MIN = 1e-8
 """PE is judged to hold when mu**(1/N) (a geometric mean of |omega_di|) exceeds this [rad/s]."""
@@ -251,7 +251,7 @@ def check(scenario: Scenario, n_samples: int | None = None) -> CheckReport:
     if getattr(scenario, "leader_follower", None) is not None:
         conds.append(Condition(
             "law actually run", True,
-            "this scenario runs the leader-follower baseline (vsform.baselines), not law (16): the conditions "
+            "this scenario runs the leader-follower baseline (vsform.sim.baselines), not law (16): the conditions "
             "above are those of the coupled law and do not apply to it", {"leader_follower": True},
             informational=True))
     if getattr(scenario, "network", None) is not None:

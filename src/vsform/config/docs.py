@@ -1,7 +1,7 @@
 """``docs/scenario.md`` generated from the scenario schema: every key, its type, unit and default.
 
-Run ``python -m vsform.docs`` after changing the schema (``--check`` exits 1 when the file is stale;
-the test suite runs that check). The text comes from the pydantic models of :mod:`vsform.scenario`
+Run ``python -m vsform.config.docs`` after changing the schema (``--check`` exits 1 when the file is stale;
+the test suite runs that check). The text comes from the pydantic models of :mod:`vsform.config.scenario`
 and from the field descriptions, whose trailing ``[unit]`` is the unit column.
 """
 
@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
-from vsform import scenario as sc_mod
+from vsform.config import scenario as sc_mod
 from vsform.expr import ALLOWED_FUNCTIONS
 
 DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "scenario.md"
@@ -116,7 +116,7 @@ def _field_type_text(field: Any) -> str:
 
 
 def _channel_keys() -> set[str]:
-    from vsform.network import Channel
+    from vsform.sim.network import Channel
 
     return set(Channel.model_fields)
 
@@ -193,7 +193,7 @@ def scenario_reference() -> str:
     out = [
         "# Scenario files: every key",
         "",
-        "<!-- Generated from the schema in src/vsform/scenario.py by `python -m vsform.docs`; do not edit. -->",
+        "<!-- Generated from the schema in src/vsform/scenario.py by `python -m vsform.config.docs`; do not edit. -->",
         "",
         "A scenario is a YAML (`.yaml`, `.yml`) or TOML (`.toml`) file; `vsform new FILE` writes a commented",
         "starter, `examples/scenarios/` has one commented file per feature and `scenarios/` the shipped cases.",
@@ -254,7 +254,7 @@ def scenario_reference() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Write (or with ``--check`` compare) docs/scenario.md. Exit 1 when ``--check`` finds it stale."""
-    parser = argparse.ArgumentParser(prog="python -m vsform.docs", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m vsform.config.docs", description=__doc__.splitlines()[0])
     parser.add_argument("path", nargs="?", type=Path, default=DOC_PATH, help="the file (default docs/scenario.md)")
     parser.add_argument("--check", action="store_true", help="only compare; exit 1 if the file is stale")
     args = parser.parse_args(argv)
@@ -262,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         current = args.path.read_text(encoding="utf-8") if args.path.exists() else ""
         if current != text:
-            print(f"{args.path} is stale: run `python -m vsform.docs`", file=sys.stderr)
+            print(f"{args.path} is stale: run `python -m vsform.config.docs`", file=sys.stderr)
             return 1
         print(f"{args.path} is up to date")
         return 0

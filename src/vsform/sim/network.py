@@ -48,7 +48,7 @@ Timeout policy (``on_timeout``), for a neighbour silent longer than ``timeout`` 
 
 With zero delay, no loss and ``period`` = ``sample_period``, robot i receives every neighbour's current
 error and the loop equals the ideal sampled-data loop (to rounding: the sum c_i e_i + sum_j c~_ij (e_i -
-e_j) of :func:`vsform.control.coupled_sum_local` against the row of C e of :func:`vsform.control.coupled_sums`).
+e_j) of :func:`vsform.core.law.coupled_sum_local` against the row of C e of :func:`vsform.core.law.coupled_sums`).
 
 Randomness: link j -> i draws from its own streams, ``SeedSequence(seed, spawn_key=(NETWORK_STREAM, j, i))``
 spawned into loss / burst-state / delay streams, one draw per message whether or not the parameter is
@@ -66,12 +66,12 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, model_serializer, model_validator
 
-from vsform.graph import TOPOLOGIES, topology_edges
+from vsform.core.graph import TOPOLOGIES, topology_edges
 from vsform.timebase import time_key
 
 if TYPE_CHECKING:
-    from vsform.formation import DesiredMotion
-    from vsform.system import Evaluation, System
+    from vsform.core.formation import DesiredMotion
+    from vsform.core.closed_loop import Evaluation, System
 
 NETWORK_STREAM = 0x6E6574
 """First spawn key of the network's random streams (``'net'``), apart from every other stream of a run."""
@@ -187,7 +187,7 @@ class GraphSwitch(_Spec):
 
 
 class Network(Channel):
-    """Communication between the robots (see :mod:`vsform.network`). Needs ``sample_period``.
+    """Communication between the robots (see :mod:`vsform.sim.network`). Needs ``sample_period``.
 
     The channel keys (delay, jitter, jitter_distribution, loss, burst) are the default of every
     directed link; ``links`` overrides them for some.
@@ -199,7 +199,7 @@ class Network(Channel):
     failures: list[LinkFailure] = Field([], description="scheduled link failures and recoveries")
     schedule: list[GraphSwitch] = Field([], description="switching topologies: the graph from each time on")
     timeout: float = Field(1.0, gt=0, description="a neighbour silent longer than this is timed out [s]")
-    on_timeout: TimeoutPolicy = Field("drop_both", description="drop_both | drop_one | hold (see vsform.network)")
+    on_timeout: TimeoutPolicy = Field("drop_both", description="drop_both | drop_one | hold (see vsform.sim.network)")
 
 
 def coupling_in_use(policy: TimeoutPolicy, active: np.ndarray, have: np.ndarray, fresh_here: np.ndarray,
@@ -387,12 +387,12 @@ def directed_links_of(sc: Any) -> Links:
     """Every directed link a scenario's law uses: both directions of each edge of the graph and of its
     schedule (coupled law), or leader -> follower (``leader_follower``)."""
     if getattr(sc, "leader_follower", None) is not None:
-        from vsform.baselines import leader_of
+        from vsform.sim.baselines import leader_of
 
         leaders = leader_of(sc)
         followers = np.flatnonzero(leaders >= 0)
         return Links(leaders[followers].astype(np.int64), followers.astype(np.int64))
-    from vsform.system import build_graph
+    from vsform.core.closed_loop import build_graph
 
     g = build_graph(sc)
     topo = topology_of(sc, g.edges, np.stack([g.ct_x, g.ct_y, g.ct_theta], axis=-1), np.zeros(1))
@@ -531,9 +531,9 @@ def gilbert_elliott_states(u: np.ndarray, model: GilbertElliott) -> np.ndarray:
 class CoupledOverNetwork:
     """The law (16) or (36) of each robot from its own measured error and its neighbours' messages.
 
-    A :data:`vsform.realistic.loop.ControlStep`: called at control instant k with the measured states
-    (N, k) and the desired motion there, it returns the :class:`~vsform.system.Evaluation` of that
-    instant (n_t = 1). Every robot's coupled sums come from :func:`vsform.control.coupled_sum_local`
+    A :data:`vsform.sim.sampled.ControlStep`: called at control instant k with the measured states
+    (N, k) and the desired motion there, it returns the :class:`~vsform.core.closed_loop.Evaluation` of that
+    instant (n_t = 1). Every robot's coupled sums come from :func:`vsform.core.law.coupled_sum_local`
     over the neighbours it uses under the timeout policy (see the module docstring).
     """
 
@@ -575,10 +575,10 @@ class CoupledOverNetwork:
         return coupling_in_use(self._policy, topo, have, fresh, fresh[np.arange(fresh.size) ^ 1])  # ^1: reverse link
 
     def __call__(self, k: int, t: float, measured: np.ndarray, desired: DesiredMotion) -> Evaluation:
-        from vsform.control import coupled_sum_local, formation_law
-        from vsform.model import dynamic_unicycle, kinematic_unicycle
-        from vsform.system import Evaluation
-        from vsform.tracking_error import tracking_error, tracking_error_rate
+        from vsform.core.law import coupled_sum_local, formation_law
+        from vsform.core.unicycle import dynamic_unicycle, kinematic_unicycle
+        from vsform.core.closed_loop import Evaluation
+        from vsform.core.tracking import tracking_error, tracking_error_rate
 
         sysm, d = self._system, desired
         state = measured[None]
@@ -629,11 +629,11 @@ class CoupledOverNetwork:
 
 
 def networked_control(sc: Any, system: System, control_t: np.ndarray) -> Any:
-    """The :data:`~vsform.realistic.loop.ControlStep` of a scenario with a ``network`` or a
+    """The :data:`~vsform.sim.sampled.ControlStep` of a scenario with a ``network`` or a
     ``leader_follower`` baseline: :class:`CoupledOverNetwork`, or the leader-follower law over the links
-    leader -> follower (:class:`vsform.baselines.LeaderFollowerOverNetwork`)."""
+    leader -> follower (:class:`vsform.sim.baselines.LeaderFollowerOverNetwork`)."""
     if getattr(sc, "leader_follower", None) is not None:
-        from vsform.baselines import LeaderFollowerOverNetwork
+        from vsform.sim.baselines import LeaderFollowerOverNetwork
 
         return LeaderFollowerOverNetwork(sc, system, control_t)
     return CoupledOverNetwork(sc, system, control_t)

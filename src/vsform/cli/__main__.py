@@ -1,0 +1,3 @@
+from vsform.cli import app
+
+app()

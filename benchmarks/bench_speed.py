@@ -49,7 +49,8 @@ import numpy as np
 from vsform import paper
 from vsform.engine import HAVE_NUMBA, EngineOptions, Ensemble, large_formation, run_ensemble
 from vsform.engine.fixed import initial_phase, place_signals, vc_signals
-from vsform.sim.integrate import SolverOptions, simulate
+from vsform.sim.integrate import SolverOptions
+from vsform.sim.run import simulate
 
 SIZES = (3, 100, 10_000, 100_000)
 STEP = 0.01

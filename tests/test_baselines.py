@@ -6,18 +6,13 @@ import numpy as np
 import pytest
 from conftest import triangle_dict
 
-from vsform.sim.baselines import (
-    LeaderFollowerLoop,
-    LeaderFollowerOverNetwork,
-    desired_separation_bearing,
-    leader_of,
-    levels_of,
-    separation_bearing,
-)
+from vsform.sim.baselines import LeaderFollowerLoop, LeaderFollowerOverNetwork, desired_separation_bearing, separation_bearing
+from vsform.config.resolve import leader_of, levels_of
 from vsform.errors import ScenarioError
-from vsform.config.scenario import scenario_from_dict
-from vsform.sim.integrate import simulate
+from vsform.config.load import scenario_from_dict
+from vsform.sim.run import simulate
 from vsform.core.closed_loop import System
+from vsform.build import build_system
 
 LF = {"offset": 0.3, "k_l": 1.7, "k_psi": 1.1}
 
@@ -38,7 +33,7 @@ def test_separation_and_bearing_converge_exponentially_at_their_gains():
     """Closed form of the l-psi loop: l - l_d = (l0 - l_d0) exp(-k_l t), psi - psi_d likewise with k_psi."""
     sc = scenario(leader_follower=LF, integrator={"method": "DOP853", "rtol": 1e-11, "atol": 1e-11})
     r = simulate(sc)
-    system = System.from_scenario(sc)
+    system = build_system(sc)
     d = system.formation.desired(r.t)
     lead, fol = np.array([0, 0]), np.array([1, 2])
     l_d, psi_d, _, _ = desired_separation_bearing(d, lead, fol, LF["offset"])
@@ -61,7 +56,7 @@ def test_set_point_rates_are_the_derivatives_of_the_set_points():
         {"pose": [0, 0, 0], "place": [1.4, "-0.9*cos(0.4*t)"]},
         {"pose": [0, 0, 0], "place": [0.1, 1.7]},
     ])
-    f = System.from_scenario(sc).formation
+    f = build_system(sc).formation
     t = np.linspace(0.5, 5.0, 9)
     eps = 1e-6
     lead, fol = np.array([0, 1]), np.array([1, 2])
@@ -82,7 +77,7 @@ def test_sampled_leader_follower_converges_to_the_continuous_one():
 
 def test_network_step_equals_the_continuous_law_with_a_perfect_link(rng):
     sc = scenario(leader_follower={**LF, "leaders": [None, 1, 2]}, sample_period=0.1)
-    system = System.from_scenario(sc)
+    system = build_system(sc)
     loop = LeaderFollowerLoop.of(system, sc)
     t = 0.1 * np.arange(61)
     step = LeaderFollowerOverNetwork(sc, system, t)
@@ -98,7 +93,7 @@ def test_network_step_equals_the_continuous_law_with_a_perfect_link(rng):
 def test_a_delayed_leader_message_is_the_leader_of_delay_ago(rng):
     delay = 0.3
     sc = scenario(leader_follower=LF, sample_period=0.1, network={"delay": delay, "timeout": 0.5})
-    system = System.from_scenario(sc)
+    system = build_system(sc)
     loop = LeaderFollowerLoop.of(system, sc)
     t = 0.1 * np.arange(61)
     step = LeaderFollowerOverNetwork(sc, system, t)

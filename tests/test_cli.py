@@ -19,11 +19,12 @@ from typer.testing import CliRunner
 
 from vsform import cli
 from vsform.cli import app
-from vsform.core.conditions import check
+from vsform.sim.check import check
 from vsform.errors import ScenarioError
 from vsform.core.metrics import formation_index
 from vsform.result import load_result
-from vsform.config.scenario import STARTER_YAML, load_scenario
+from vsform.config.starter import STARTER_YAML
+from vsform.config.load import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 MALFORMED = sorted((ROOT / "tests" / "malformed").iterdir())

@@ -10,6 +10,7 @@ from scipy.integrate import solve_ivp
 from vsform.core.law import coupled_sum_local, coupled_sums, formation_law, kinematic_inputs
 from vsform.core.closed_loop import System
 from vsform.core.tracking import tracking_error_rate
+from vsform.build import build_system
 
 
 def random_state(system, rng, t):
@@ -23,7 +24,7 @@ def random_state(system, rng, t):
 
 
 def test_law_16_gives_closed_loop_17(rng):
-    system = System.from_scenario(triangle("kinematic"))
+    system = build_system(triangle("kinematic"))
     C = system.matrices
     Cx, Cy, Ct = C.C_x.toarray(), C.C_y.toarray(), C.C_theta.toarray()
     eye = np.eye(system.n_robots)
@@ -41,7 +42,7 @@ def test_law_16_gives_closed_loop_17(rng):
 
 def test_law_16_term_by_term(rng):
     """(16) written out with explicit neighbour sums equals the matrix form."""
-    system = System.from_scenario(triangle("kinematic"))
+    system = build_system(triangle("kinematic"))
     g = system.graph
     ev = system.evaluate(np.array([1.9]), random_state(system, rng, 1.9))
     e = ev.error[0]
@@ -106,7 +107,7 @@ def _fd4(system, z, t, quantity, h=1e-3):
 
 def test_dynamic_nominal_rates_by_finite_differences_along_the_flow(rng):
     """dv_bar/dt and domega_bar/dt of (36) (chain rule through (33), neighbours' rates included)."""
-    system = System.from_scenario(triangle("dynamic"))
+    system = build_system(triangle("dynamic"))
     for t in (0.8, 4.2):
         z = random_state(system, rng, t)
         ev = system.evaluate(np.array([t]), z)
@@ -123,7 +124,7 @@ def test_dynamic_nominal_rates_by_finite_differences_along_the_flow(rng):
 
 def test_dynamic_closed_loop_37_38(rng):
     """With (36), dve/dt = c_vx xe - c_vv ve and domegae/dt = -c_omega omegae (Eqs. (37)-(38))."""
-    system = System.from_scenario(triangle("dynamic", defaults={"mass": 2.7, "inertia": 0.35}))
+    system = build_system(triangle("dynamic", defaults={"mass": 2.7, "inertia": 0.35}))
     t = 1.3
     z = random_state(system, rng, t)
     ev = system.evaluate(np.array([t]), z)
@@ -145,7 +146,7 @@ def test_kinematic_inputs_plain_feedforward():
 def test_formation_law_is_36_from_local_sums(rng):
     """formation_law composed from per-robot sums (as an agent does) gives the simulator's F and tau, and
     the dynamic law refuses to run without what (36) needs."""
-    system = System.from_scenario(triangle("dynamic", defaults={"mass": 2.7, "inertia": 0.35}))
+    system = build_system(triangle("dynamic", defaults={"mass": 2.7, "inertia": 0.35}))
     t = 0.7
     z = random_state(system, rng, t)
     ev = system.evaluate(np.array([t]), z)
@@ -172,7 +173,7 @@ def test_formation_law_is_36_from_local_sums(rng):
 
 
 def test_error_rate_15_matches_flow(rng):
-    system = System.from_scenario(triangle("kinematic"))
+    system = build_system(triangle("kinematic"))
     t = 2.2
     z = random_state(system, rng, t)
     ev = system.evaluate(np.array([t]), z)

@@ -34,9 +34,11 @@ from vsform.engine.program import compile_program, run_program
 from vsform.errors import ScenarioError, SimulationError
 from vsform.expr import T
 from vsform.core.reference import UnicycleReference
-from vsform.config.scenario import load_scenario, scenario_from_dict
-from vsform.sim.integrate import SolverOptions, simulate
+from vsform.config.load import load_scenario, scenario_from_dict
+from vsform.sim.integrate import SolverOptions
+from vsform.sim.run import simulate
 from vsform.core.closed_loop import System
+from vsform.build import build_system
 
 needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="the compiled path needs the extra [fast] (numba)")
 ROOT = Path(__file__).resolve().parents[1]
@@ -126,7 +128,7 @@ _FUSED_CASES = {
 def test_fused_closed_loop_equals_system_evaluate(case, rng):
     """The compiled right-hand side is System.evaluate's, to 1e-12; its Jacobian is the derivative."""
     sc = _FUSED_CASES[case]()
-    system = System.from_scenario(sc)
+    system = build_system(sc)
     fused = FusedClosedLoop.build(system, sc.duration)
     assert fused is not None
     for t in rng.uniform(0.0, sc.duration, 6):

@@ -8,11 +8,14 @@ from conftest import triangle_dict
 
 from vsform.core.law import coupled_sum_local, kinematic_inputs
 from vsform.errors import ScenarioError
-from vsform.sim.network import CoupledOverNetwork, GilbertElliott, both_directions, deliver, gilbert_elliott_states
+from vsform.sim.network import CoupledOverNetwork, deliver, gilbert_elliott_states
+from vsform.config.network import GilbertElliott
+from vsform.core.graph import both_directions
 from vsform.sim.sampled import DesiredTable
-from vsform.config.scenario import scenario_from_dict
-from vsform.sim.integrate import simulate
+from vsform.config.load import scenario_from_dict
+from vsform.sim.run import simulate
 from vsform.core.closed_loop import System
+from vsform.build import build_system
 
 H = 0.05
 JUMP = [{"time": 1.0, "robot": 1, "displacement": [0.8, -0.5], "heading": 0.3}]
@@ -25,7 +28,7 @@ def sampled(law: str = "kinematic", duration: float = 3.0, **extra):
 
 
 def gains(sc):
-    s = System.from_scenario(sc)
+    s = build_system(sc)
     c = np.stack([s.gains.c_x, s.gains.c_y, s.gains.c_theta], axis=-1)
     ct = {tuple(e): np.array([a, b, g]) for e, a, b, g in zip(s.graph.edges.tolist(), s.graph.ct_x, s.graph.ct_y,
                                                                s.graph.ct_theta, strict=True)}
@@ -172,7 +175,7 @@ def test_a_new_edge_of_a_schedule_takes_the_default_coupling():
                  network={"schedule": [{"time": 0.5, "topology": "complete"}]})
     from vsform.sim.network import topology_of
 
-    s = System.from_scenario(sc)
+    s = build_system(sc)
     topo = topology_of(sc, s.graph.edges, np.stack([s.graph.ct_x, s.graph.ct_y, s.graph.ct_theta], -1), np.zeros(1))
     assert topo.edges.tolist() == [[0, 1], [0, 2], [1, 2]]
     np.testing.assert_allclose(topo.gains, [[2.5, 1.5, 0.7], [0.4, 0.3, 0.2], [0.4, 0.3, 0.2]])
@@ -181,7 +184,7 @@ def test_a_new_edge_of_a_schedule_takes_the_default_coupling():
 
 def run_controller(sc):
     """Step a CoupledOverNetwork along fixed states (the policy bookkeeping, without a plant)."""
-    system = System.from_scenario(sc)
+    system = build_system(sc)
     t = H * np.arange(round(sc.duration / H) + 1)
     ctl = CoupledOverNetwork(sc, system, t)
     table = DesiredTable(system.formation, t)

@@ -17,11 +17,14 @@ from vsform.core.metrics import formation_index, tracking_error_norm
 from vsform.core.unicycle import dynamic_unicycle, unicycle_closed_form
 from vsform.config.profiles import EPUCK, RobotProfile, profile
 from vsform.sim.drive import WheelModel, body_force, body_velocity, quantise, saturate, wheel_speeds, wheel_torques
-from vsform.sim.sampled import DesiredTable, advance_dynamic, advance_kinematic
+from vsform.sim.sampled import DesiredTable
+from vsform.core.unicycle import advance_dynamic, advance_kinematic
 from vsform.result import load_result
-from vsform.config.scenario import scenario_from_dict
-from vsform.sim.integrate import SolverOptions, simulate
+from vsform.config.load import scenario_from_dict
+from vsform.sim.integrate import SolverOptions
+from vsform.sim.run import simulate
 from vsform.core.closed_loop import System
+from vsform.build import build_system
 
 LAB = {
     "sensing": {"position_std": 0.002, "heading_std": 0.02, "latency": 0.06, "drop": 0.05},
@@ -166,7 +169,7 @@ def test_advance_dynamic_matches_a_tight_ode_solution():
 
 
 def test_desired_table_gives_the_formation_values():
-    system = System.from_scenario(scenario_from_dict(experiment(), "test"))
+    system = build_system(scenario_from_dict(experiment(), "test"))
     times = 0.04 * np.arange(300)
     table = DesiredTable(system.formation, times, chunk=64)
     for k in (0, 63, 64, 200, 299):

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from vsform import paper
-from vsform.core.conditions import check
+from vsform.sim.check import check
 from vsform.errors import ScenarioError
 from vsform.core.metrics import formation_index, tracking_error_norm
 from vsform.views.report import (
@@ -44,9 +44,10 @@ from vsform.views.report import (
     write_sweep_report,
 )
 from vsform.result import Result
-from vsform.config.scenario import scenario_from_dict
-from vsform.sim.integrate import simulate
+from vsform.config.load import scenario_from_dict
+from vsform.sim.run import simulate
 from vsform.core.closed_loop import System
+from vsform.build import build_system
 
 CHROMIUM = "/usr/bin/chromium"
 # --disable-dev-shm-usage: containers often give /dev/shm 64 MB, too little for Chromium's compositor.
@@ -108,7 +109,7 @@ def test_frame_indices_bounded_and_keep_perturbations() -> None:
 def test_virtual_centre_is_the_reference_of_eq_12(small_run: Result) -> None:
     """Recovered from the desired positions alone, the centre and heading are the reference's."""
     sc = triangle(duration=3.0)
-    ref = System.from_scenario(sc).formation.reference.sample(small_run.t)
+    ref = build_system(sc).formation.reference.sample(small_run.t)
     out = virtual_centre(small_run.desired[..., :2], small_run.place)
     assert out is not None
     centre, heading = out

@@ -3,7 +3,7 @@ from conftest import triangle
 
 from vsform.core.metrics import formation_index
 from vsform.result import load_result
-from vsform.sim.integrate import simulate
+from vsform.sim.run import simulate
 
 
 def test_save_load_roundtrip_and_csv(tmp_path):

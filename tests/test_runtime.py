@@ -28,9 +28,10 @@ from vsform.runtime import messages as m
 from vsform.runtime.agent import RobotLaw
 from vsform.runtime.config import Faults
 from vsform.runtime.launch import LaunchOptions, check_launchable, launch
-from vsform.config.scenario import load_scenario, scenario_from_dict
-from vsform.sim.integrate import simulate
+from vsform.config.load import load_scenario, scenario_from_dict
+from vsform.sim.run import simulate
 from vsform.core.closed_loop import System
+from vsform.build import build_system
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENT = ROOT / "scenarios" / "experiment-coupled.yaml"
@@ -55,7 +56,7 @@ def pentagon(**extra: Any) -> Any:
         "network": {"timeout": 0.3},
     }
     d.update(extra)
-    des = System.from_scenario(scenario_from_dict(d, "test")).formation.desired(np.array([0.0]))
+    des = build_system(scenario_from_dict(d, "test")).formation.desired(np.array([0.0]))
     for i, r in enumerate(d["robots"]):
         r["pose"] = [float(des.x[0, i]), float(des.y[0, i]), float(des.theta[0, i])]
     return scenario_from_dict(d, "test")
@@ -100,7 +101,7 @@ def test_messages_round_trip_bit_for_bit_and_reject_what_is_malformed() -> None:
 def test_robot_law_is_the_simulator_law_row_by_row(law: str) -> None:
     """Each robot's RobotLaw, fed its neighbours' errors, gives the commands System.evaluate gives all robots."""
     sc = triangle(law, duration=2.0, sample_period=0.05)
-    system = System.from_scenario(sc)
+    system = build_system(sc)
     laws = [RobotLaw(sc, i) for i in range(sc.n_robots)]
     rng = np.random.default_rng(3)
     for k in (0, 7, 40):

@@ -15,19 +15,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vsform.config import docs
-from vsform.core.conditions import check
+from vsform.sim.check import check
 from vsform.errors import ScenarioError
-from vsform.config.scenario import (
-    STARTER_TOML,
-    STARTER_YAML,
-    Scenario,
-    apply_overrides,
-    load_scenario,
-    parse_override,
-    scenario_from_dict,
-)
-from vsform.sim.integrate import simulate
+from vsform.config.starter import STARTER_TOML, STARTER_YAML
+from vsform.config.scenario import Scenario
+from vsform.config.overrides import apply_overrides, parse_override
+from vsform.config.load import load_scenario, scenario_from_dict
+from vsform.sim.run import simulate
 from vsform.core.closed_loop import System
+from vsform.build import build_system
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -169,7 +165,7 @@ def test_expressions_kept_as_written():
     d["robots"][0]["pose"] = [0.2, 0.9, "pi/7"]
     sc = scenario_from_dict(d)
     assert sc.robots[0].pose[2] == "pi/7"
-    assert System.from_scenario(sc).initial_state[0, 2] == pytest.approx(math.pi / 7, abs=1e-15)
+    assert build_system(sc).initial_state[0, 2] == pytest.approx(math.pi / 7, abs=1e-15)
 
 
 SENTINEL = "vsform-injected"
@@ -276,7 +272,7 @@ def test_a_key_given_twice_is_refused_at_any_depth(tmp_path):
     merged.write_text("common: &c {v: 1.0, omega: 0.2}\n" + text.replace("reference:\n", "reference:\n  <<: *c\n", 1))
     data = yaml.safe_load(merged.read_text())
     data.pop("common")
-    from vsform.config.scenario import read_scenario_data
+    from vsform.config.load import read_scenario_data
 
     assert read_scenario_data(merged)["reference"] == data["reference"]
 
@@ -309,7 +305,7 @@ def test_sympify_never_sees_user_text(monkeypatch):
     d = small()
     d["robots"][0]["place"] = ["0.3*cos(0.2*t)", "1 + 0.1*sin(t)"]
     d["robots"][1]["pose"] = ["sqrt(2)/10", 0, "pi/9"]
-    system = System.from_scenario(scenario_from_dict(d))
+    system = build_system(scenario_from_dict(d))
     system.evaluate(np.array([0.0, 1.0]), np.repeat(system.initial_state[None], 2, axis=0))
 
 
@@ -337,7 +333,7 @@ def test_robots_by_name_or_number_give_the_same_system():
     by_name["perturbations"][0]["robot"] = "mid"
     by_text = copy.deepcopy(by_number)
     by_text["graph"]["edges"][1]["between"] = ["2", "3"]
-    systems = [System.from_scenario(scenario_from_dict(d)) for d in (by_number, by_name, by_text)]
+    systems = [build_system(scenario_from_dict(d)) for d in (by_number, by_name, by_text)]
     for s in systems[1:]:
         assert np.array_equal(s.graph.edges, systems[0].graph.edges)
         assert np.array_equal(s.graph.ct_x, systems[0].graph.ct_x)
@@ -464,7 +460,7 @@ def test_the_new_shipped_scenarios_exist():
     assert hexagon.n_robots == 6 and hexagon.graph.topology == "ring" and hexagon.reference.type == "path"
     grid = load_scenario(ROOT / "scenarios" / "grid-20.yaml")
     assert grid.n_robots == 20 and grid.graph.topology == "grid"
-    heavy = System.from_scenario(load_scenario(ROOT / "scenarios" / "dynamic-heavy.yaml"))
+    heavy = build_system(load_scenario(ROOT / "scenarios" / "dynamic-heavy.yaml"))
     assert heavy.law == "dynamic" and np.all(heavy.mass != 1) and np.all(heavy.inertia != 1)
     rot = load_scenario(ROOT / "scenarios" / "rotating-expanding.yaml")
     assert all(isinstance(c, str) and "t" in c for r in rot.robots for c in r.place)

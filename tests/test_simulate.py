@@ -8,18 +8,21 @@ from hypothesis import strategies as st
 from scipy.linalg import expm
 
 from vsform import paper
-from vsform.core.conditions import check
+from vsform.sim.check import check
 from vsform.core.metrics import tracking_error_norm
-from vsform.config.scenario import scenario_from_dict
-from vsform.sim.integrate import SolverOptions, output_grid, simulate
+from vsform.config.load import scenario_from_dict
+from vsform.sim.integrate import SolverOptions
+from vsform.timebase import output_grid
+from vsform.sim.run import simulate
 from vsform.core.closed_loop import System
+from vsform.build import build_system
 
 
 def test_thetae_obeys_linear_closed_loop_exactly():
     """Under (16), dThetae/dt = -C^theta Thetae (Eq. (17)), whatever the other errors do."""
     sc = triangle("kinematic", duration=15.0)
     res = simulate(sc)
-    Ct = System.from_scenario(sc).matrices.C_theta.toarray()
+    Ct = build_system(sc).matrices.C_theta.toarray()
     th0 = res.error[0, :, 2]
     for k in (20, 100, 300):
         np.testing.assert_allclose(res.error[k, :, 2], expm(-Ct * res.t[k]) @ th0, atol=1e-7)
@@ -28,7 +31,7 @@ def test_thetae_obeys_linear_closed_loop_exactly():
 def _aligned(sc_dict, law):
     """Start every robot on its desired heading (thetae = 0) and, dynamic, omega = omega_d (omegae = 0)."""
     sc = scenario_from_dict(sc_dict, "test")
-    d = System.from_scenario(sc).formation.desired(np.array([0.0]))
+    d = build_system(sc).formation.desired(np.array([0.0]))
     for i, r in enumerate(sc_dict["robots"]):
         r["pose"] = [r["pose"][0], r["pose"][1], float(d.theta[0, i])]
         if law == "dynamic":
@@ -45,7 +48,7 @@ def lyapunov_23(res, system):
 def test_lyapunov_23_non_increasing_in_first_cascade_stage():
     sc = _aligned(triangle_dict("kinematic", duration=25.0), "kinematic")
     res = simulate(sc)
-    system = System.from_scenario(sc)
+    system = build_system(sc)
     assert np.abs(res.error[..., 2]).max() < 1e-9
     V = lyapunov_23(res, system)
     assert np.all(np.diff(V) <= 1e-9 * V[0])
@@ -59,7 +62,7 @@ def test_lyapunov_23_non_increasing_in_first_cascade_stage():
 def test_lyapunov_39_non_increasing_in_first_cascade_stage():
     sc = _aligned(triangle_dict("dynamic", duration=25.0, defaults={"mass": 1.8, "inertia": 0.4}), "dynamic")
     res = simulate(sc)
-    system = System.from_scenario(sc)
+    system = build_system(sc)
     assert np.abs(res.error[..., 2]).max() < 1e-8
     assert np.abs(res.velocity_error[..., 1]).max() < 1e-8
     Ve = res.velocity_error[..., 0]
@@ -244,12 +247,12 @@ def test_thetae_is_not_wrapped_for_large_initial_heading_errors(compiled):
     """Robots starting with |thetae| > pi (as robot 2 of Section 4, theta = pi): thetae is continuous and
     still obeys dThetae/dt = -C^theta Thetae exactly (equations.md, Note on (14)); a wrapped thetae jumps."""
     d = triangle_dict("kinematic", duration=6.0)
-    th_d = System.from_scenario(scenario_from_dict(d, "t")).formation.desired(np.array([0.0])).theta[0]
+    th_d = build_system(scenario_from_dict(d, "t")).formation.desired(np.array([0.0])).theta[0]
     for r, off in zip(d["robots"], (4.0, -3.6, 2.9), strict=True):
         r["pose"] = [r["pose"][0], r["pose"][1], float(th_d[d["robots"].index(r)] + off)]
     sc = scenario_from_dict(d, "t")
     res = simulate(sc, options=SolverOptions("DOP853", 1e-10, 1e-10, compiled=compiled))
     np.testing.assert_allclose(res.error[0, :, 2], [-4.0, 3.6, -2.9], atol=1e-12)
-    Ct = System.from_scenario(sc).matrices.C_theta.toarray()
+    Ct = build_system(sc).matrices.C_theta.toarray()
     for k in (10, 40, 120):
         np.testing.assert_allclose(res.error[k, :, 2], expm(-Ct * res.t[k]) @ res.error[0, :, 2], atol=1e-7)

@@ -15,12 +15,15 @@ Quick use::
 """
 
 from vsform.studies import paper
-from vsform.core.conditions import CheckReport, check
+from vsform.core.conditions import CheckReport
+from vsform.sim.check import check
 from vsform.errors import ScenarioError, SimulationError, VsformError
 from vsform.core.metrics import decay_rate, formation_index, time_below, tracking_error_norm
 from vsform.result import Result, load_result
-from vsform.config.scenario import Scenario, load_scenario, scenario_from_dict
-from vsform.sim.integrate import SolverOptions, simulate
+from vsform.config.scenario import Scenario
+from vsform.config.load import load_scenario, scenario_from_dict
+from vsform.sim.integrate import SolverOptions
+from vsform.sim.run import simulate
 
 CITATION = (
     "A. Sadowska, T. van den Broek, H. Huijberts, N. van de Wouw, D. Kostić, H. Nijmeijer, "

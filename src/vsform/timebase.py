@@ -1,4 +1,5 @@
-"""The time base of the sampled loops: control instants and the event-time key they are compared by.
+"""The time base: the output grid of every run, the control instants of the sampled loops and the event-time key
+they are compared by.
 
 The sampled-data loop (:mod:`vsform.sim.sampled`), the network model (:mod:`vsform.sim.network`) and the
 distributed runtime (:mod:`vsform.runtime`) all decide "has this frame / message arrived by control
@@ -24,3 +25,12 @@ def instants(period: float, duration: float) -> np.ndarray:
     if not period > 0.0:
         raise ValueError(f"instants: the period must be > 0; got {period}")
     return period * np.arange(int(math.floor(duration / period + 1e-9)) + 1)
+
+
+def output_grid(duration: float, step: float) -> np.ndarray:
+    """Times 0, step, 2 step, ... up to ``duration`` (included when it is a multiple of step)."""
+    n = int(np.floor(duration / step + 1e-9))
+    grid = step * np.arange(n + 1)
+    if duration - grid[-1] > 1e-9 * max(1.0, duration):
+        grid = np.append(grid, duration)
+    return grid

@@ -99,7 +99,7 @@ def progress_runner(label: str) -> Callable[[str, Any], Any]:
     """A simulate_case callable that shows a progress bar per case (rich; works without a terminal)."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from vsform.sim.integrate import simulate
+    from vsform.sim.run import simulate
 
     def run(name: str, sc: Any) -> Any:
         with Progress(TextColumn(f"{label} {name:<24}"), BarColumn(), TextColumn("t = {task.fields[t]:>7.1f} s"),
@@ -415,9 +415,9 @@ def run_command(
     """
 
     def body() -> int:
-        from vsform.core.conditions import check
-        from vsform.config.scenario import load_scenario
-        from vsform.sim.integrate import simulate
+        from vsform.sim.check import check
+        from vsform.config.load import load_scenario
+        from vsform.sim.run import simulate
 
         overrides = list(set_ or [])
         sc = load_scenario(scenario, overrides)
@@ -468,8 +468,8 @@ def check_command(
     """
 
     def body() -> int:
-        from vsform.core.conditions import check
-        from vsform.config.scenario import load_scenario
+        from vsform.sim.check import check
+        from vsform.config.load import load_scenario
 
         sc = load_scenario(scenario, list(set_ or []))
         report = check(sc)
@@ -560,7 +560,7 @@ def new_command(
 
     def body() -> int:
         from vsform.result import atomic_path
-        from vsform.config.scenario import STARTER_TOML, STARTER_YAML
+        from vsform.config.starter import STARTER_TOML, STARTER_YAML
 
         if file.suffix.lower() not in (".yaml", ".yml", ".toml"):
             raise ScenarioError(f"{file}: expected a name ending in .yaml, .yml or .toml (the format is taken from "
@@ -693,11 +693,11 @@ def launch_command(
     """
 
     def body() -> int:
-        from vsform.core.conditions import check
+        from vsform.sim.check import check
         from vsform.result import load_result
         from vsform.runtime.config import Faults
         from vsform.runtime.launch import LaunchOptions, check_launchable, connect_hint, launch
-        from vsform.config.scenario import load_scenario
+        from vsform.config.load import load_scenario
 
         if clock not in ("lockstep", "realtime"):
             raise ScenarioError(f"--clock: expected lockstep or realtime; got {clock!r}")

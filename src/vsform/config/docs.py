@@ -19,9 +19,11 @@ from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
 from vsform.config import scenario as sc_mod
+from vsform.config.network import Channel
 from vsform.expr import ALLOWED_FUNCTIONS
+from vsform.result import atomic_path
 
-DOC_PATH = Path(__file__).resolve().parents[2] / "docs" / "scenario.md"
+DOC_PATH = Path(__file__).resolve().parents[3] / "docs" / "scenario.md"
 
 _VALIDATOR_NAMES = {
     "_real": "number",
@@ -116,7 +118,6 @@ def _field_type_text(field: Any) -> str:
 
 
 def _channel_keys() -> set[str]:
-    from vsform.sim.network import Channel
 
     return set(Channel.model_fields)
 
@@ -266,7 +267,6 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         print(f"{args.path} is up to date")
         return 0
-    from vsform.result import atomic_path
 
     with atomic_path(args.path) as tmp:
         tmp.write_text(text, encoding="utf-8")

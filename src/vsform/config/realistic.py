@@ -6,9 +6,12 @@ the scenario module, so that :mod:`vsform.config.scenario` can use them as field
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+if TYPE_CHECKING:
+    from vsform.config.scenario import Scenario
 
 SaturationPolicy = Literal["scale", "clip", "turn_first"]
 
@@ -113,7 +116,7 @@ class Plant(_Spec):
         return list(val) if isinstance(val, list) else [float(val)] * n_robots
 
 
-def check_realistic(sc: Any) -> None:
+def check_realistic(sc: Scenario) -> None:
     """Cross-field rules of the realistic keys (called by the Scenario validator).
 
     Raises

@@ -9,6 +9,7 @@ rate (Definition 2.2: bounded, Lipschitz), a persistence-of-excitation estimate 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -17,11 +18,9 @@ import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 from scipy.ndimage import maximum_filter1d
 
+from vsform.core.closed_loop import System
 from vsform.errors import SimulationError
 from vsform.result import plain_data
-from vsform.config.scenario import Scenario
-from vsform.sim.integrate import output_grid
-from vsform.core.closed_loop import System
 
 PE_GEOMETRIC_MEAN_MIN = 1e-8
 """PE is judged to hold when mu**(1/N) (a geometric mean of |omega_di|) exceeds this [rad/s]."""
@@ -148,19 +147,16 @@ def _desired_numbers(system: System, t: np.ndarray, chunk: int = 20_000) -> _Des
     return _DesiredNumbers(np.concatenate(v), np.concatenate(omega), m_p, m_dp, m_dw)
 
 
-def check(scenario: Scenario, n_samples: int | None = None) -> CheckReport:
-    """Check the conditions of Theorem 3.1 (kinematic) or 3.2 (dynamic) for a scenario.
+def check_system(system: System, t: np.ndarray, notes: Sequence[Condition] = ()) -> CheckReport:
+    """The conditions of Theorem 3.1 (kinematic) or 3.2 (dynamic) for a closed loop.
 
-    The time-dependent conditions (v_di nonzero and bounded, omega_d persistently exciting) are
-    evaluated on the desired motion over [0, duration] on the output grid (or ``n_samples`` points).
+    Parameters
+    ----------
+    system : the closed loop (gains, graph, matrices (18)-(20), formation)
+    t : (n_t,) the times over which the time-dependent conditions (v_di nonzero and bounded, omega_d
+        persistently exciting, Def. 2.2) are evaluated on the desired motion [s]
+    notes : informational conditions of the scenario, listed before the graph's connectivity
     """
-    try:
-        system = System.from_scenario(scenario)
-    except SimulationError as exc:  # e.g. a centre that stands still: no heading, no desired motion (13)
-        cond = Condition("v_di(t) nonzero and bounded", False,
-                         f"{exc} (the other conditions were not evaluated: the desired motion cannot be built)",
-                         {"time": exc.time, "robot": exc.robot})
-        return CheckReport("3.2" if scenario.law == "dynamic" else "3.1", scenario.law, (cond,))
     g = system.gains
     conds: list[Condition] = [
         _sign_condition("c^x_i > 0", g.c_x),
@@ -196,10 +192,6 @@ def check(scenario: Scenario, n_samples: int | None = None) -> CheckReport:
         lam = _min_eig(C)
         conds.append(Condition(f"{label} positive definite", lam > 0, f"smallest eigenvalue {lam:.6g}",
                                {"min_eigenvalue": lam}))
-    if n_samples is None:
-        t = output_grid(scenario.duration, scenario.output_step)
-    else:
-        t = np.linspace(0.0, scenario.duration, n_samples)
     try:
         desired = _desired_numbers(system, t)
     except SimulationError as exc:
@@ -248,18 +240,7 @@ def check(scenario: Scenario, n_samples: int | None = None) -> CheckReport:
         dg = system.dynamic_gains
         conds += [_sign_condition("c^vx_i > 0", dg.c_vx), _sign_condition("c^vv_i > 0", dg.c_vv),
                   _sign_condition("c^omega_i > 0", dg.c_omega)]
-    if getattr(scenario, "leader_follower", None) is not None:
-        conds.append(Condition(
-            "law actually run", True,
-            "this scenario runs the leader-follower baseline (vsform.sim.baselines), not law (16): the conditions "
-            "above are those of the coupled law and do not apply to it", {"leader_follower": True},
-            informational=True))
-    if getattr(scenario, "network", None) is not None:
-        conds.append(Condition(
-            "communication", True,
-            "the theorems assume neighbours' errors are exchanged instantly; with delayed or lost messages "
-            "(network:) the closed loop is a delay system they do not cover (docs/network.md)",
-            {"network": True}, informational=True))
+    conds += list(notes)
     conn = graph.is_connected()
     conds.append(Condition("graph connected", conn,
                            "the coupled graph is connected" if conn else

@@ -16,9 +16,9 @@ import numpy as np
 import sympy as sp
 
 from vsform.angle import AngleContinuation
+from vsform.core.reference import Reference
 from vsform.errors import ScenarioError, SimulationError
 from vsform.expr import TimeFunction
-from vsform.core.reference import Reference
 
 Expr: TypeAlias = str | float | sp.Expr
 

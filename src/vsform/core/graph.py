@@ -164,3 +164,31 @@ def topology_edges(
     else:
         raise ScenarioError(f"graph.topology: expected one of {', '.join(TOPOLOGIES)}; got {name!r}")
     return [(min(i, j), max(i, j)) for i, j in g.edges()]
+
+
+@dataclass(frozen=True)
+class Links:
+    """Directed links: link l carries robot ``sender[l]``'s messages to robot ``receiver[l]`` (0-based)."""
+
+    sender: np.ndarray
+    receiver: np.ndarray
+
+    @property
+    def n_links(self) -> int:
+        return int(self.sender.size)
+
+    def pairs(self) -> np.ndarray:
+        """(L, 2) (sender, receiver)."""
+        return np.stack([self.sender, self.receiver], axis=-1).reshape(-1, 2)
+
+    def index(self) -> dict[tuple[int, int], int]:
+        return {(int(a), int(b)): k for k, (a, b) in enumerate(self.pairs())}
+
+
+def both_directions(edges: np.ndarray) -> Links:
+    """Links of undirected edges (E, 2): link 2e is i -> j, link 2e + 1 is j -> i, so ``l ^ 1`` reverses l."""
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    pairs = np.stack([e, e[:, ::-1]], axis=1).reshape(-1, 2)
+    return Links(pairs[:, 0].copy(), pairs[:, 1].copy())
+
+

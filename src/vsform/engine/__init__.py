@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from vsform.config.scenario import Scenario
 from vsform.engine._jit import HAVE_NUMBA
 from vsform.engine.ensemble import (
     Ensemble,
@@ -31,8 +32,8 @@ from vsform.engine.ensemble import (
     unsupported_features,
 )
 from vsform.engine.fixed import EngineOptions, EngineOutput, MemorySink, NpySink, run_ensemble
+from vsform.record import record
 from vsform.result import Result
-from vsform.config.scenario import Scenario
 
 
 def run_many(scenarios: Sequence[Scenario], options: EngineOptions | None = None) -> list[Result]:
@@ -50,7 +51,6 @@ def run_many(scenarios: Sequence[Scenario], options: EngineOptions | None = None
     SimulationError
         If a member diverges or a desired speed vanishes.
     """
-    from vsform.sim.integrate import record
 
     opt = options or EngineOptions()
     ens = Ensemble.from_scenarios(scenarios)

@@ -28,11 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsform.core.closed_loop import System
+from vsform.core.reference import PathReference, UnicycleReference
 from vsform.engine._jit import HAVE_NUMBA, njit
+from vsform.engine.ensemble import csr_pattern, pattern_values
 from vsform.engine.fastmath import sincos
 from vsform.engine.kernels import TWO_PI, coupled, dynamic_law, errors_stage, kinematic_law
 from vsform.engine.program import UnsupportedExpressionError, compile_program, run_program
-from vsform.core.reference import PathReference, UnicycleReference
 
 # Header of the integer parameter block: scalars, then (offset, length) of each packed block.
 _H_N, _H_K, _H_NVC, _H_KIND, _H_CLOSED, _H_CONST, _H_DYN, _H_NREG = range(8)
@@ -335,7 +337,6 @@ class FusedClosedLoop:
         """Pack a system (``vsform.core.closed_loop.System``) for :func:`fused_closed_loop`, covering [0, duration]."""
         if not HAVE_NUMBA:
             return None
-        from vsform.core.closed_loop import System
 
         assert isinstance(system, System)
         f = system.formation
@@ -378,7 +379,6 @@ class FusedClosedLoop:
             grid_r, table_r = ref.continuation_table(duration)  # type: ignore[union-attr]
         else:
             grid_r, table_r = np.zeros(2), np.zeros(2)
-        from vsform.engine.ensemble import csr_pattern, pattern_values
 
         indptr, indices = csr_pattern(system.graph)
         coupling = pattern_values(system.matrices, indptr, indices)
@@ -408,7 +408,6 @@ class FusedClosedLoop:
 
     def initial(self, system: object, state: np.ndarray) -> np.ndarray:
         """The ODE state at t = 0: robot states (N, K) and the VC's start (x, y[, theta])."""
-        from vsform.core.closed_loop import System
 
         assert isinstance(system, System)
         vc = np.array(system.formation.reference.start[: self.n_vc]) if self.n_vc else np.zeros(0)  # type: ignore[attr-defined]

@@ -16,13 +16,14 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sps
 
-from vsform.core.law import DynamicGains, GainMatrices, TrackingGains
-from vsform.errors import ScenarioError, short_repr
+from vsform.build import build_system, formation_inputs
+from vsform.config.scenario import Scenario
+from vsform.core.closed_loop import System
 from vsform.core.formation import Shape
 from vsform.core.graph import Graph
+from vsform.core.law import DynamicGains, GainMatrices, TrackingGains
 from vsform.core.reference import Reference, UnicycleReference
-from vsform.config.scenario import Scenario
-from vsform.core.closed_loop import System, formation_inputs
+from vsform.errors import ScenarioError, short_repr
 
 
 @dataclass(frozen=True)
@@ -180,7 +181,7 @@ class Ensemble:
         for sc in scenarios:
             key = formation_inputs(sc)
             first = shared.get(key)
-            systems.append(System.from_scenario(sc, formation=first.formation if first is not None else None))
+            systems.append(build_system(sc, formation=first.formation if first is not None else None))
             shared.setdefault(key, systems[-1])
         return cls.from_systems(systems, d, o)
 

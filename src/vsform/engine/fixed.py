@@ -22,6 +22,7 @@ from vsform.engine.ensemble import Ensemble
 from vsform.engine.kernels import SIGNALS
 from vsform.engine.numpy_path import NumpyStepper
 from vsform.errors import ScenarioError, SimulationError
+from vsform.timebase import output_grid
 
 Backend = Literal["auto", "numpy", "numba"]
 
@@ -152,7 +153,6 @@ def output_times(duration: float, output_step: float, n_total: int, every: int, 
         If the grid and the steps disagree (an output step within the tolerance of a multiple of h
         whose rounding error would add up over the run); naming the field and the values.
     """
-    from vsform.sim.integrate import output_grid
 
     grid = output_grid(duration, output_step)
     steps = np.arange(0, n_total + 1, every)

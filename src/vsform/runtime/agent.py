@@ -40,21 +40,25 @@ from typing import Any
 
 import numpy as np
 
+from vsform.build import build_system
+from vsform.config.load import scenario_from_dict
+from vsform.config.network import Network
+from vsform.config.realistic import Actuation
+from vsform.config.scenario import Scenario
+from vsform.core.graph import both_directions
 from vsform.core.law import (
     DynamicGains,
     coupled_sum_local,
     formation_law,
 )
-from vsform.sim.network import Network, both_directions, coupling_in_use, deliver, topology_of
-from vsform.sim.drive import WheelModel
-from vsform.sim.sampled import DesiredTable, robot_profiles
-from vsform.config.realistic import Actuation
-from vsform.runtime import messages as m
-from vsform.runtime.config import RuntimeConfig, read_config
-from vsform.config.scenario import Scenario, scenario_from_dict
-from vsform.core.closed_loop import System
-from vsform.timebase import instants, time_key
 from vsform.core.tracking import tracking_error, tracking_error_rate
+from vsform.runtime import messages as m
+from vsform.runtime.bus import Bus
+from vsform.runtime.config import RuntimeConfig, read_config
+from vsform.sim.drive import WheelModel
+from vsform.sim.network import coupling_in_use, deliver, topology_of
+from vsform.sim.sampled import DesiredTable, robot_profiles
+from vsform.timebase import instants, time_key
 
 _EPS = 1e-9
 MAX_REPORTED = 5  # the reasons of the first few malformed / non-neighbour messages go into the report
@@ -86,7 +90,7 @@ class RobotLaw:
             raise ValueError("the runtime needs a sample_period")
         self.scenario = sc
         self.i = i = robot
-        self.system = system = System.from_scenario(sc)
+        self.system = system = build_system(sc)
         self.dynamic = system.law == "dynamic"
         self.h = float(sc.sample_period)
         self.control_t = instants(self.h, sc.duration)
@@ -501,7 +505,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint to connect to (repeatable)")
     p.add_argument("--listen", action="append", default=[], help="Zenoh endpoint to listen on (repeatable)")
     a = p.parse_args(argv)
-    from vsform.runtime.bus import Bus
 
     cfg = read_config(a.config)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher stops us (stop message / SIGTERM)

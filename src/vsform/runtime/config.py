@@ -12,6 +12,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from vsform.errors import ScenarioError
+from vsform.result import atomic_path
 from vsform.runtime.bus import LOOPBACK, BusConfig
 from vsform.runtime.messages import RUN_ID
 
@@ -69,7 +70,6 @@ class RuntimeConfig(BaseModel):
         return BusConfig(listen=listen if listen else self.listen, connect=connect if connect else self.connect)
 
     def write(self, path: Path) -> Path:
-        from vsform.result import atomic_path
 
         with atomic_path(path) as tmp:
             tmp.write_text(self.model_dump_json(indent=1), encoding="utf-8")

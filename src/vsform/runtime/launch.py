@@ -35,11 +35,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from vsform.config.scenario import Scenario
 from vsform.errors import CommunicationError, ScenarioError
 from vsform.runtime import messages as m
 from vsform.runtime.bus import LOOPBACK, Bus, BusConfig, free_port
 from vsform.runtime.config import Clock, Faults, RuntimeConfig
-from vsform.config.scenario import Scenario
 
 EXIT_GRACE = 5.0
 """Seconds the launcher gives its processes to end on their own before SIGTERM (then as long before SIGKILL)."""
@@ -95,7 +95,7 @@ def check_launchable(sc: Scenario, options: LaunchOptions) -> None:
     if sc.sample_period is None:
         raise ScenarioError("sample_period: vsform launch runs the law every sample_period seconds; got none "
                             "(add one, e.g. --set sample_period=0.05)")
-    if getattr(sc, "leader_follower", None) is not None:
+    if sc.leader_follower is not None:
         raise ScenarioError("leader_follower: the runtime runs the coupled law (16)/(36); the leader-follower "
                             "baseline runs only in the simulator")
     n = sc.n_robots

@@ -21,12 +21,14 @@ from typing import Any
 
 import numpy as np
 
-from vsform.sim.sampled import pack_result
+from vsform.build import build_system
+from vsform.config.load import scenario_from_dict
 from vsform.result import Result, atomic_path
 from vsform.runtime import messages as m
+from vsform.runtime.bus import Bus
 from vsform.runtime.config import RuntimeConfig, read_config
-from vsform.config.scenario import scenario_from_dict
-from vsform.core.closed_loop import System
+from vsform.sim.sampled import pack_result
+from vsform.timebase import output_grid
 
 REPORT_GRACE = 3.0
 """Seconds the recorder waits, after the world is done, for the live agents' reports."""
@@ -38,7 +40,7 @@ class Recorder:
     def __init__(self, cfg: RuntimeConfig, bus: Any) -> None:
         self.cfg, self.bus, self.run = cfg, bus, cfg.run
         self.sc = scenario_from_dict(cfg.scenario, "runtime configuration")
-        self.system = System.from_scenario(self.sc)
+        self.system = build_system(self.sc)
         self.truth: dict[int, m.TruthMsg] = {}
         self.events: list[m.EventMsg] = []
         self.reports: dict[int, m.AgentReport] = {}
@@ -136,7 +138,6 @@ class Recorder:
         return pack_result(self.system, t, states, vel, inputs, self.sc.to_dict(), info)
 
     def system_grid_size(self) -> int:
-        from vsform.sim.integrate import output_grid
 
         return int(output_grid(self.sc.duration, self.sc.output_step).size)
 
@@ -189,7 +190,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--connect", action="append", default=[])
     p.add_argument("--listen", action="append", default=[])
     a = p.parse_args(argv)
-    from vsform.runtime.bus import Bus
 
     cfg = read_config(a.config)
     out = Path(a.out if a.out is not None else (cfg.out or "."))

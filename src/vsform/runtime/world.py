@@ -38,14 +38,15 @@ from typing import Any
 
 import numpy as np
 
-from vsform.sim.drive import WheelModel
-from vsform.sim.sampled import make_plant, robot_profiles, true_mass_inertia
+from vsform.build import build_system
+from vsform.config.load import scenario_from_dict
 from vsform.config.realistic import Actuation, Sensing
 from vsform.runtime import messages as m
+from vsform.runtime.bus import Bus
 from vsform.runtime.config import RuntimeConfig, read_config
-from vsform.config.scenario import scenario_from_dict
-from vsform.core.closed_loop import System
-from vsform.timebase import instants, time_key
+from vsform.sim.drive import WheelModel, body_force, body_velocity
+from vsform.sim.sampled import make_plant, robot_profiles, true_mass_inertia
+from vsform.timebase import instants, output_grid, time_key
 
 _EPS = 1e-9
 STOP_GRACE = 10.0
@@ -56,7 +57,6 @@ class World:
     """The world process of one run (see the module docstring)."""
 
     def __init__(self, cfg: RuntimeConfig, bus: Any) -> None:
-        from vsform.sim.integrate import output_grid
 
         self.cfg, self.bus, self.run = cfg, bus, cfg.run
         sc = scenario_from_dict(cfg.scenario, "runtime configuration")
@@ -65,7 +65,7 @@ class World:
         if sc.sample_period is None:
             raise ValueError("the runtime needs a sample_period")
         self.sc = sc
-        self.system = system = System.from_scenario(sc)
+        self.system = system = build_system(sc)
         self.n = n = system.n_robots
         self.h = h = float(sc.sample_period)
         self.sensing = sc.sensing if sc.sensing is not None else Sensing.model_validate({})
@@ -202,7 +202,6 @@ class World:
     def _body_wheels(self, cmd: m.CommandMsg) -> tuple[np.ndarray, np.ndarray]:
         """A command's body values and wheel values; for a robot with a profile the body values are
         those its wheels make (the robot obeys its wheels)."""
-        from vsform.sim.drive import body_force, body_velocity
 
         i = cmd.robot - 1
         body = np.array(cmd.body, dtype=float)
@@ -446,7 +445,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--connect", action="append", default=[])
     p.add_argument("--listen", action="append", default=[])
     a = p.parse_args(argv)
-    from vsform.runtime.bus import Bus
 
     cfg = read_config(a.config)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher stops us with a stop message

@@ -51,81 +51,28 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+
+from vsform.build import build_system
+from vsform.config.baselines import LeaderFollower
+from vsform.config.network import Network
+from vsform.config.resolve import leader_of, levels_of
+from vsform.config.scenario import Scenario
+from vsform.core.closed_loop import Evaluation, System
+from vsform.core.graph import Links
+from vsform.core.law import GainMatrices, coupled_sum_local, coupled_sums, kinematic_inputs
+from vsform.core.tracking import tracking_error, tracking_error_rate
+from vsform.core.unicycle import advance_kinematic, kinematic_unicycle
+from vsform.record import record
+from vsform.sim.integrate import SolverOptions, integrate
+from vsform.sim.network import deliver
+from vsform.timebase import output_grid
 
 if TYPE_CHECKING:
-    from vsform.core.law import GainMatrices
+    from vsform.core.closed_loop import Evaluation, System
     from vsform.core.formation import DesiredMotion
+    from vsform.core.law import GainMatrices
     from vsform.result import Result
     from vsform.sim.integrate import SolverOptions
-    from vsform.core.closed_loop import Evaluation, System
-
-RobotRef = int | str
-
-
-class LeaderFollower(BaseModel):
-    """The leader-follower baseline (Desai et al. 2001, see :mod:`vsform.sim.baselines`) instead of the coupled law."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
-
-    leader: RobotRef = Field(1, description="the leader every robot follows, unless leaders says otherwise")
-    leaders: list[RobotRef | None] | None = Field(
-        None, description="each robot's leader, in robot order (null: a leader, which tracks its own trajectory); "
-        "default: every robot follows leader",
-    )
-    k_l: float = Field(1.0, gt=0, description="gain of the separation l [1/s]")
-    k_psi: float = Field(1.0, gt=0, description="gain of the bearing psi [1/s]")
-    offset: float = Field(0.1, gt=0, description="distance d of the controlled point ahead of the axle [m]")
-    predict: bool = Field(False, description="dead-reckon the leader's pose over the age of its message")
-
-
-def leader_of(sc: Any) -> np.ndarray:
-    """(N,) each robot's leader (0-based), -1 for a leader. Cycles and self-leaders raise ValueError."""
-    lf: LeaderFollower = sc.leader_follower
-    n = sc.n_robots
-    if lf.leaders is None:
-        top = sc.robot_index(lf.leader, "leader_follower.leader")
-        out = np.full(n, top, dtype=np.int64)
-        out[top] = -1
-        return out
-    if len(lf.leaders) != n:
-        raise ValueError(f"leader_follower.leaders: expected one entry per robot ({n}); got {len(lf.leaders)}")
-    out = np.array([-1 if r is None else sc.robot_index(r, f"leader_follower.leaders[{k + 1}]")
-                    for k, r in enumerate(lf.leaders)], dtype=np.int64)
-    for k in range(n):
-        seen = {k}
-        j = int(out[k])
-        while j >= 0:
-            if j in seen:
-                raise ValueError(f"leader_follower.leaders[{k + 1}]: robots may not lead each other in a cycle; "
-                                 f"robot {k + 1} is its own leader through {sorted(s + 1 for s in seen)}")
-            seen.add(j)
-            j = int(out[j])
-    return out
-
-
-def levels_of(leaders: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Robots by depth in the leader tree: leaders first, then their followers, and so on."""
-    depth = np.zeros(leaders.size, dtype=np.int64)
-    for k in range(leaders.size):
-        j, dep = int(leaders[k]), 0
-        while j >= 0:
-            dep += 1
-            j = int(leaders[j])
-        depth[k] = dep
-    return tuple(np.flatnonzero(depth == d) for d in range(int(depth.max(initial=0)) + 1))
-
-
-def check_leader_follower(sc: Any) -> None:
-    """Cross-field rules of ``leader_follower`` (called by the Scenario validator)."""
-    if getattr(sc, "leader_follower", None) is None:
-        return
-    if sc.law != "kinematic":
-        raise ValueError(f"leader_follower: implemented for the kinematic law (16) only; got law: {sc.law}")
-    if sc.tracking_only:
-        raise ValueError("leader_follower: a baseline of its own; it cannot be combined with tracking_only: true")
-    leader_of(sc)
-
 
 # ----------------------------------------------------------------------------------------------- the law
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -223,8 +170,7 @@ class LeaderFollowerLoop:
     tracking: GainMatrices  # (18)-(20) with zero coupling: the leaders' law (16)
 
     @classmethod
-    def of(cls, system: System, sc: Any) -> LeaderFollowerLoop:
-        from vsform.core.law import GainMatrices
+    def of(cls, system: System, sc: Scenario) -> LeaderFollowerLoop:
 
         leaders = leader_of(sc)
         return cls(system, leaders, levels_of(leaders), sc.leader_follower,
@@ -241,10 +187,6 @@ class LeaderFollowerLoop:
     def evaluate(self, t: np.ndarray, state: np.ndarray, desired: DesiredMotion | None = None) -> Evaluation:
         """The closed loop at times t (n_t,) for states (n_t, N, 3): leaders' (16), then followers' law
         level by level (each follower uses its leader's current pose and input)."""
-        from vsform.core.law import coupled_sums, kinematic_inputs
-        from vsform.core.unicycle import kinematic_unicycle
-        from vsform.core.closed_loop import Evaluation
-        from vsform.core.tracking import tracking_error, tracking_error_rate
 
         d = self.system.formation.desired(t) if desired is None else desired
         err = tracking_error(state[..., :3], d.x, d.y, d.theta)
@@ -259,13 +201,11 @@ class LeaderFollowerLoop:
 
 
 def simulate_leader_follower(
-    sc: Any, *, options: SolverOptions | None = None, progress: Callable[[float, float], None] | None = None
+    sc: Scenario, *, options: SolverOptions | None = None, progress: Callable[[float, float], None] | None = None
 ) -> Result:
     """The leader-follower baseline in continuous time (no ``sample_period``), by the core integrator."""
-    from vsform.sim.integrate import SolverOptions, integrate, output_grid, record
-    from vsform.core.closed_loop import System
 
-    system = cast("System", LeaderFollowerLoop.of(System.from_scenario(sc), sc))
+    system = cast("System", LeaderFollowerLoop.of(build_system(sc), sc))
     if options is None:
         ig = sc.integrator
         options = SolverOptions(ig.method, ig.rtol, ig.atol, ig.max_step)
@@ -282,8 +222,7 @@ class LeaderFollowerOverNetwork:
     """The leader-follower law at each control instant, the leader's pose and velocity coming in its
     messages over the link leader -> follower (a :data:`vsform.sim.sampled.ControlStep`)."""
 
-    def __init__(self, sc: Any, system: System, control_t: np.ndarray) -> None:
-        from vsform.sim.network import Links, Network, deliver
+    def __init__(self, sc: Scenario, system: System, control_t: np.ndarray) -> None:
 
         net: Network = sc.network if sc.network is not None else Network()
         self._system = system
@@ -307,11 +246,6 @@ class LeaderFollowerOverNetwork:
         return self._deliveries
 
     def __call__(self, k: int, t: float, measured: np.ndarray, desired: DesiredMotion) -> Evaluation:
-        from vsform.core.law import coupled_sum_local, kinematic_inputs
-        from vsform.core.unicycle import kinematic_unicycle
-        from vsform.sim.sampled import advance_kinematic
-        from vsform.core.closed_loop import Evaluation
-        from vsform.core.tracking import tracking_error, tracking_error_rate
 
         d = desired
         state = measured[None]

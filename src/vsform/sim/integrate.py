@@ -10,10 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import ODEintWarning, odeint, solve_ivp
 
-from vsform.errors import SimulationError
-from vsform.result import Result
-from vsform.config.scenario import Scenario
 from vsform.core.closed_loop import System
+from vsform.engine.adaptive import MAX_JACOBIAN_STATE, FusedClosedLoop
+from vsform.errors import SimulationError
 
 
 @dataclass(frozen=True)
@@ -29,61 +28,6 @@ class SolverOptions:
     Jacobian for LSODA, BDF and Radau) when numba is installed; else :meth:`System.evaluate`."""
 
 
-def output_grid(duration: float, step: float) -> np.ndarray:
-    """Times 0, step, 2 step, ... up to ``duration`` (included when it is a multiple of step)."""
-    n = int(np.floor(duration / step + 1e-9))
-    grid = step * np.arange(n + 1)
-    if duration - grid[-1] > 1e-9 * max(1.0, duration):
-        grid = np.append(grid, duration)
-    return grid
-
-
-def simulate(
-    scenario: Scenario,
-    *,
-    options: SolverOptions | None = None,
-    progress: Callable[[float, float], None] | None = None,
-) -> Result:
-    """Simulate a scenario: the closed loop of all robots from t = 0 to ``scenario.duration``.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The scenario (see :mod:`vsform.config.scenario`).
-    options : SolverOptions, optional
-        Overrides ``scenario.integrator``.
-    progress : callable(t, duration), optional
-        Called as integration advances (at most about 100 times).
-
-    Returns
-    -------
-    Result
-        Recorded on the grid ``0, output_step, ...``; a sample at a perturbation time is taken just
-        after the jump.
-
-    Raises
-    ------
-    SimulationError
-        If the solver fails, the state becomes non-finite, or a desired speed vanishes (names the time
-        and the robot).
-    """
-    from vsform.sim.sampled import realistic_loop_needed, simulate_realistic
-
-    if getattr(scenario, "leader_follower", None) is not None and scenario.sample_period is None:
-        from vsform.sim.baselines import simulate_leader_follower  # the baseline in continuous time
-
-        return simulate_leader_follower(scenario, options=options, progress=progress)
-    if realistic_loop_needed(scenario):  # sample_period / robot profiles / plant of its own
-        return simulate_realistic(scenario, options=options, progress=progress)
-    system = System.from_scenario(scenario)
-    if options is None:
-        ig = scenario.integrator
-        options = SolverOptions(ig.method, ig.rtol, ig.atol, ig.max_step)
-    grid = output_grid(scenario.duration, scenario.output_step)
-    states, stats = integrate(system, grid, scenario.duration, options, progress)
-    return record(system, grid, states, scenario.to_dict(), {"solver": stats, "options": options.__dict__})
-
-
 def integrate(
     system: System,
     grid: np.ndarray,
@@ -97,8 +41,6 @@ def integrate(
     next_report = [0.0]
     fused = None
     if options.compiled:
-        from vsform.engine.adaptive import MAX_JACOBIAN_STATE, FusedClosedLoop
-
         fused = FusedClosedLoop.build(system, duration)
     # Without a closed-form theta_vc the compiled closed loop integrates the virtual centre with the
     # robots (fused.n_vc extra states); otherwise it evaluates the reference's own quadrature.
@@ -228,25 +170,3 @@ def _check_finite(t: np.ndarray, states: np.ndarray) -> None:
             f"the simulation diverged: the state of robot {i + 1} is not finite at t = {t[k]:g} s",
             time=float(t[k]), robot=int(i) + 1,
         )
-
-
-def record(system: System, t: np.ndarray, states: np.ndarray, scenario: dict, info: dict) -> Result:
-    """Evaluate the closed loop along recorded states and pack a :class:`Result`."""
-    ev = system.evaluate(t, states)
-    d = ev.desired
-    dynamic = system.law == "dynamic"
-    return Result(
-        t=t,
-        pose=states[..., :3].copy(),
-        velocity=np.stack([ev.v, ev.omega], axis=-1),
-        desired=np.stack([d.x, d.y, d.theta], axis=-1),
-        desired_velocity=np.stack([d.v, d.omega], axis=-1),
-        error=ev.error,
-        place=np.ascontiguousarray(d.place),
-        force=np.stack([ev.force, ev.torque], axis=-1) if dynamic else None,  # type: ignore[list-item]
-        velocity_error=np.stack([ev.v - ev.v_bar, ev.omega - ev.omega_bar], axis=-1) if dynamic else None,
-        names=system.names,
-        law=system.law,
-        scenario=scenario,
-        info=info,
-    )

@@ -57,149 +57,34 @@ draws unchanged. All channels are realised before the run (:func:`deliver`): whi
 latest received by each link at each control instant is a table, fixed before the first step.
 """
 
+
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, model_serializer, model_validator
 
-from vsform.core.graph import TOPOLOGIES, topology_edges
+from vsform.build import topology_of
+from vsform.config.network import Channel, GilbertElliott, Network, TimeoutPolicy
+from vsform.config.resolve import selected_pairs
+from vsform.config.scenario import Scenario
+from vsform.core.closed_loop import Evaluation
+from vsform.core.graph import Links, both_directions
+from vsform.core.law import coupled_sum_local, formation_law
+from vsform.core.tracking import tracking_error, tracking_error_rate
+from vsform.core.unicycle import dynamic_unicycle, kinematic_unicycle
 from vsform.timebase import time_key
 
+_EPS = 1e-9
+
 if TYPE_CHECKING:
-    from vsform.core.formation import DesiredMotion
     from vsform.core.closed_loop import Evaluation, System
+    from vsform.core.formation import DesiredMotion
 
 NETWORK_STREAM = 0x6E6574
 """First spawn key of the network's random streams (``'net'``), apart from every other stream of a run."""
 
-TopologyName = Literal["none", "path", "ring", "complete", "star", "grid", "random_geometric"]
-assert set(TopologyName.__args__) == set(TOPOLOGIES)  # type: ignore[attr-defined]
-RobotRef = int | str
-TimeoutPolicy = Literal["drop_both", "drop_one", "hold"]
-_EPS = 1e-9
-
-
-class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
-
-
-# ------------------------------------------------------------------------------------------------- schema
-class GilbertElliott(_Spec):
-    """Bursty loss (Gilbert-Elliott): a two-state Markov chain per link, advanced once per message.
-
-    The chain starts in the good state. Stationary probability of the bad state
-    pi_B = p_good_bad / (p_good_bad + p_bad_good); long-run loss rate pi_G loss_good + pi_B loss_bad;
-    a bad spell lasts 1 / p_bad_good messages on average.
-    """
-
-    p_good_bad: float = Field(0.05, ge=0, le=1, description="probability of going from good to bad, per message")
-    p_bad_good: float = Field(0.5, gt=0, le=1, description="probability of going from bad to good, per message")
-    loss_good: float = Field(0.0, ge=0, le=1, description="loss probability in the good state")
-    loss_bad: float = Field(1.0, ge=0, le=1, description="loss probability in the bad state")
-
-    @property
-    def stationary_bad(self) -> float:
-        """pi_B, the long-run fraction of messages sent in the bad state."""
-        return self.p_good_bad / (self.p_good_bad + self.p_bad_good)
-
-    @property
-    def loss_rate(self) -> float:
-        """Long-run loss rate pi_G loss_good + pi_B loss_bad."""
-        b = self.stationary_bad
-        return (1.0 - b) * self.loss_good + b * self.loss_bad
-
-
-class Channel(_Spec):
-    """What one directed link does to a message: delay, jitter, loss."""
-
-    delay: float = Field(0.0, ge=0, description="fixed delay of every message [s]")
-    jitter: float = Field(0.0, ge=0, description="random extra delay: its bound (uniform) or mean (exponential) [s]")
-    jitter_distribution: Literal["uniform", "exponential"] = Field(
-        "uniform",
-        description="distribution of the extra delay: uniform between 0 and jitter, or exponential of mean jitter",
-    )
-    loss: float = Field(0.0, ge=0, lt=1, description="probability that a message is lost (Bernoulli, independent)")
-    burst: GilbertElliott | None = Field(None, description="bursty loss (Gilbert-Elliott) instead of loss")
-
-    @model_validator(mode="after")
-    def _one_loss_model(self) -> Channel:
-        if self.burst is not None and self.loss > 0:
-            raise ValueError(f"loss: give either loss (Bernoulli) or burst (Gilbert-Elliott), not both; got "
-                             f"loss {self.loss:g} and a burst model")
-        return self
-
-    def channel(self) -> Channel:
-        """The plain channel part of this model."""
-        return Channel(**{k: getattr(self, k) for k in Channel.model_fields})
-
-
-class _LinkSelector(_Spec):
-    between: tuple[RobotRef, RobotRef] | None = Field(None, description="both directions between two robots")
-    sender: RobotRef | None = Field(None, description="the sending robot of one directed link")
-    receiver: RobotRef | None = Field(None, description="the receiving robot of one directed link")
-
-    @model_validator(mode="after")
-    def _one_form(self) -> _LinkSelector:
-        directed = self.sender is not None or self.receiver is not None
-        if (self.between is None) == (not directed) or (directed and (self.sender is None or self.receiver is None)):
-            raise ValueError("expected either between: [i, j] (both directions) or sender: i and receiver: j")
-        return self
-
-
-class LinkChannel(Channel, _LinkSelector):
-    """Channel of some links, overriding the network's defaults key by key (keys not given keep them)."""
-
-    @model_serializer(mode="wrap")
-    def _only_given(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        """Dump only the keys given: a key not given means "the network's value", and writing the
-        class default instead would change the run when a resolved scenario is read back."""
-        data = handler(self)
-        return {k: v for k, v in data.items() if k in self.model_fields_set}
-
-
-class LinkFailure(_LinkSelector):
-    """A link down from ``start`` to ``end``: every message sent meanwhile is lost."""
-
-    start: float = Field(ge=0, description="time the link goes down [s]")
-    end: float | None = Field(None, description="time it recovers [s] (null: never)")
-
-    @model_validator(mode="after")
-    def _order(self) -> LinkFailure:
-        if self.end is not None and self.end <= self.start:
-            raise ValueError(f"end: expected a time after start {self.start:g} s; got {self.end:g}")
-        return self
-
-
-class GraphSwitch(_Spec):
-    """From ``time`` on, the communication graph has these edges (until the next switch)."""
-
-    time: float = Field(ge=0, description="time of the switch [s]")
-    topology: TopologyName = Field("none", description="named topology over the robots in their order")
-    edges: list[tuple[RobotRef, RobotRef]] = Field([], description="explicit edges [i, j] (added to the topology)")
-    rows: int | None = Field(None, gt=0, description="grid topology: number of rows")
-    radius: float = Field(0.3, gt=0, description="random_geometric: connection radius in the unit square")
-    seed: int | None = Field(None, ge=0, description="random_geometric: seed (default: the scenario's seed)")
-    center: RobotRef = Field(1, description="star topology: the hub robot")
-
-
-class Network(Channel):
-    """Communication between the robots (see :mod:`vsform.sim.network`). Needs ``sample_period``.
-
-    The channel keys (delay, jitter, jitter_distribution, loss, burst) are the default of every
-    directed link; ``links`` overrides them for some.
-    """
-
-    period: float | None = Field(None, gt=0, description="send period of every robot, a multiple of sample_period "
-                                 "[s] (default: sample_period)")
-    links: list[LinkChannel] = Field([], description="channels of particular links, overriding the defaults above")
-    failures: list[LinkFailure] = Field([], description="scheduled link failures and recoveries")
-    schedule: list[GraphSwitch] = Field([], description="switching topologies: the graph from each time on")
-    timeout: float = Field(1.0, gt=0, description="a neighbour silent longer than this is timed out [s]")
-    on_timeout: TimeoutPolicy = Field("drop_both", description="drop_both | drop_one | hold (see vsform.sim.network)")
 
 
 def coupling_in_use(policy: TimeoutPolicy, active: np.ndarray, have: np.ndarray, fresh_here: np.ndarray,
@@ -221,182 +106,6 @@ def coupling_in_use(policy: TimeoutPolicy, active: np.ndarray, have: np.ndarray,
         return active & have
     use = active & have & fresh_here
     return use & fresh_there if policy == "drop_both" else use
-
-
-def check_network(sc: Any) -> None:
-    """Cross-field rules of ``network`` (called by the Scenario validator).
-
-    Raises
-    ------
-    ValueError
-        With the field path, the rule and the value received.
-    """
-    net: Network | None = getattr(sc, "network", None)
-    if net is None:
-        return
-    if sc.sample_period is None:
-        raise ValueError("network: needs sample_period (messages are sent and used at the control instants); got none")
-    h = float(sc.sample_period)
-    if net.period is not None:
-        m = round(net.period / h)
-        if m < 1 or abs(m * h - net.period) > _EPS * max(1.0, net.period):
-            raise ValueError(f"network.period: expected a whole multiple of sample_period {h:g} s; got {net.period:g}")
-    for k, sw in enumerate(net.schedule):
-        if sw.time > sc.duration:
-            raise ValueError(f"network.schedule[{k + 1}].time: expected a time within the duration {sc.duration:g} s; "
-                             f"got {sw.time:g}")
-        m = round(sw.time / h)
-        if abs(m * h - sw.time) > _EPS * max(1.0, sw.time):
-            raise ValueError(f"network.schedule[{k + 1}].time: expected a control instant, a whole multiple of "
-                             f"sample_period {h:g} s (the graph changes when the law runs); got {sw.time:g}")
-        for m_, e in enumerate(sw.edges):
-            i, j = (sc.robot_index(r, f"network.schedule[{k + 1}].edges[{m_ + 1}]") for r in e)
-            if i == j:
-                raise ValueError(f"network.schedule[{k + 1}].edges[{m_ + 1}]: an edge joins two different robots; "
-                                 f"got robot {i + 1} twice")
-        if sw.topology == "star":
-            sc.robot_index(sw.center, f"network.schedule[{k + 1}].center")
-        try:
-            topology_edges(sw.topology, sc.n_robots, rows=sw.rows, radius=sw.radius,
-                           seed=sw.seed if sw.seed is not None else sc.seed)
-        except Exception as exc:  # the graph module's own message names the rule
-            raise ValueError(f"network.schedule[{k + 1}]: {exc}") from None
-    links = set(map(tuple, directed_links_of(sc).pairs().tolist()))
-    for name, items in (("links", net.links), ("failures", net.failures)):
-        for k, item in enumerate(items):
-            for i, j in _selected_pairs(sc, item, f"network.{name}[{k + 1}]"):
-                if (i, j) not in links:
-                    raise ValueError(f"network.{name}[{k + 1}]: no link from robot {i + 1} to robot {j + 1} (links "
-                                     "join the neighbours of the graph, its schedule, or a leader and its followers)")
-    for k, ch in [(0, net), *((k + 1, c) for k, c in enumerate(net.links))]:
-        delay = ch.delay if k == 0 or "delay" in ch.model_fields_set else net.delay
-        # A message is used at the first control instant at or after its arrival: its age then is the
-        # delay rounded up to the control grid.
-        used_at = math.ceil(delay / h - 1e-9) * h
-        if net.on_timeout != "hold" and (delay >= net.timeout or used_at > net.timeout + _EPS):
-            where = "network.timeout" if k == 0 else f"network.links[{k}].delay"
-            raise ValueError(f"{where}: the timeout {net.timeout:g} s must exceed the link delay {delay:g} s, rounded "
-                             f"up to the control grid ({used_at:g} s: a message is used at the first control instant "
-                             "after it arrives), or every message would be stale when used; raise the timeout or use "
-                             "on_timeout: hold")
-        gap = used_at + (float(net.period) if net.period is not None else h) - h  # age of the latest message, at worst
-        if net.on_timeout != "hold" and gap > net.timeout + _EPS:
-            where = "network.timeout" if k == 0 else f"network.links[{k}]"
-            raise ValueError(f"{where}: the timeout {net.timeout:g} s is shorter than the delay plus the send period "
-                             f"less one sample ({gap:g} s): the coupling would drop between messages even without "
-                             "loss; raise the timeout or use on_timeout: hold")
-
-
-def _selected_pairs(sc: Any, item: _LinkSelector, where: str) -> list[tuple[int, int]]:
-    if item.between is not None:
-        i, j = (sc.robot_index(r, f"{where}.between") for r in item.between)
-        if i == j:
-            raise ValueError(f"{where}.between: expected two different robots; got robot {i + 1} twice")
-        return [(i, j), (j, i)]
-    i = sc.robot_index(item.sender, f"{where}.sender")
-    j = sc.robot_index(item.receiver, f"{where}.receiver")
-    if i == j:
-        raise ValueError(f"{where}: expected two different robots; got robot {i + 1} as sender and receiver")
-    return [(i, j)]
-
-
-# ------------------------------------------------------------------------------------------------ links
-@dataclass(frozen=True)
-class Links:
-    """Directed links: link l carries robot ``sender[l]``'s messages to robot ``receiver[l]`` (0-based)."""
-
-    sender: np.ndarray
-    receiver: np.ndarray
-
-    @property
-    def n_links(self) -> int:
-        return int(self.sender.size)
-
-    def pairs(self) -> np.ndarray:
-        """(L, 2) (sender, receiver)."""
-        return np.stack([self.sender, self.receiver], axis=-1).reshape(-1, 2)
-
-    def index(self) -> dict[tuple[int, int], int]:
-        return {(int(a), int(b)): k for k, (a, b) in enumerate(self.pairs())}
-
-
-def both_directions(edges: np.ndarray) -> Links:
-    """Links of undirected edges (E, 2): link 2e is i -> j, link 2e + 1 is j -> i, so ``l ^ 1`` reverses l."""
-    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    pairs = np.stack([e, e[:, ::-1]], axis=1).reshape(-1, 2)
-    return Links(pairs[:, 0].copy(), pairs[:, 1].copy())
-
-
-@dataclass(frozen=True)
-class Topology:
-    """The union of every graph a run uses, and which of its edges exist at each control instant.
-
-    Attributes
-    ----------
-    edges : (E, 2) 0-based, i < j, sorted
-    gains : (E, 3) (c~^x, c~^y, c~^theta) of each edge
-    mode : (n_c,) index into ``active`` of the graph in force at each control instant
-    active : (n_modes, E) bool: edges of the base graph (mode 0) and of each schedule entry
-    """
-
-    edges: np.ndarray
-    gains: np.ndarray
-    mode: np.ndarray
-    active: np.ndarray
-
-
-def topology_of(sc: Any, graph_edges: np.ndarray, graph_gains: np.ndarray, control_t: np.ndarray) -> Topology:
-    """The base graph (edges and gains of ``System.graph``) and the ``network.schedule`` as a :class:`Topology`.
-
-    An edge of a schedule entry that is in the base graph keeps its gains; a new one takes
-    ``graph.coupling`` (zero under ``tracking_only``).
-    """
-    net: Network | None = getattr(sc, "network", None)
-    schedule = sorted(net.schedule, key=lambda s: s.time) if net is not None else []
-    gains: dict[tuple[int, int], np.ndarray] = {
-        (int(a), int(b)): np.asarray(g, dtype=float)
-        for (a, b), g in zip(graph_edges.tolist(), graph_gains, strict=True)
-    }
-    scale = 0.0 if sc.tracking_only else 1.0
-    default = scale * np.array([sc.graph.coupling.ct_x, sc.graph.coupling.ct_y, sc.graph.coupling.ct_theta])
-    modes: list[set[tuple[int, int]]] = [set(gains)]
-    for k, sw in enumerate(schedule):
-        center = sc.robot_index(sw.center, f"network.schedule[{k + 1}].center") if sw.topology == "star" else 0
-        es: set[tuple[int, int]] = set()
-        for a, b in topology_edges(sw.topology, sc.n_robots, rows=sw.rows, radius=sw.radius,
-                                   seed=sw.seed if sw.seed is not None else sc.seed, center=center):
-            es.add((min(int(a), int(b)), max(int(a), int(b))))
-        for m, pair in enumerate(sw.edges):
-            i, j = (sc.robot_index(r, f"network.schedule[{k + 1}].edges[{m + 1}]") for r in pair)
-            es.add((min(i, j), max(i, j)))
-        for e in es:
-            gains.setdefault(e, default)
-        modes.append(es)
-    union = sorted(gains)
-    pos = {e: k for k, e in enumerate(union)}
-    active = np.zeros((len(modes), len(union)), dtype=bool)
-    for m, es in enumerate(modes):
-        active[m, [pos[e] for e in es]] = True
-    times = time_key(np.array([s.time for s in schedule], dtype=float))
-    mode = np.searchsorted(times, time_key(control_t), side="right")
-    return Topology(np.array(union, dtype=np.int64).reshape(-1, 2),
-                    np.array([gains[e] for e in union], dtype=float).reshape(-1, 3), mode, active)
-
-
-def directed_links_of(sc: Any) -> Links:
-    """Every directed link a scenario's law uses: both directions of each edge of the graph and of its
-    schedule (coupled law), or leader -> follower (``leader_follower``)."""
-    if getattr(sc, "leader_follower", None) is not None:
-        from vsform.sim.baselines import leader_of
-
-        leaders = leader_of(sc)
-        followers = np.flatnonzero(leaders >= 0)
-        return Links(leaders[followers].astype(np.int64), followers.astype(np.int64))
-    from vsform.core.closed_loop import build_graph
-
-    g = build_graph(sc)
-    topo = topology_of(sc, g.edges, np.stack([g.ct_x, g.ct_y, g.ct_theta], axis=-1), np.zeros(1))
-    return both_directions(topo.edges)
 
 
 # ------------------------------------------------------------------------------------------- deliveries
@@ -437,9 +146,9 @@ class Deliveries:
                 "loss_rate": lost / sent if sent else 0.0}
 
 
-def link_channels(sc: Any, links: Links) -> list[Channel]:
+def link_channels(sc: Scenario, links: Links) -> list[Channel]:
     """The channel of each link: the network's defaults, overridden key by key by ``network.links`` (in order)."""
-    net: Network = sc.network if getattr(sc, "network", None) is not None else Network()
+    net: Network = sc.network if sc.network is not None else Network()
     base = net.channel().model_dump()
     per = [dict(base) for _ in range(links.n_links)]
     index = links.index()
@@ -449,12 +158,12 @@ def link_channels(sc: Any, links: Links) -> list[Channel]:
             changes["loss"] = 0.0  # a link given its own loss model replaces the default one
         if "loss" in changes and "burst" not in changes:
             changes["burst"] = None
-        for pair in _selected_pairs(sc, item, f"network.links[{k + 1}]"):
+        for pair in selected_pairs(sc, item, f"network.links[{k + 1}]"):
             per[index[pair]].update(changes)
     return [Channel.model_validate(d) for d in per]
 
 
-def deliver(sc: Any, links: Links, control_t: np.ndarray, seed: int) -> Deliveries:
+def deliver(sc: Scenario, links: Links, control_t: np.ndarray, seed: int) -> Deliveries:
     """Realise every channel of a run: sends, losses, failures, delays, and the latest message per instant.
 
     Parameters
@@ -468,7 +177,7 @@ def deliver(sc: Any, links: Links, control_t: np.ndarray, seed: int) -> Deliveri
     -------
     Deliveries
     """
-    net: Network = sc.network if getattr(sc, "network", None) is not None else Network()
+    net: Network = sc.network if sc.network is not None else Network()
     n_c = control_t.size
     h = float(control_t[1] - control_t[0]) if n_c > 1 else float(sc.sample_period)
     every = 1 if net.period is None else max(1, round(net.period / h))
@@ -481,7 +190,7 @@ def deliver(sc: Any, links: Links, control_t: np.ndarray, seed: int) -> Deliveri
     keys = time_key(t_send)
     for k, f in enumerate(net.failures):
         span = (keys >= time_key(f.start)) & ((keys < time_key(f.end)) if f.end is not None else True)
-        for pair in _selected_pairs(sc, f, f"network.failures[{k + 1}]"):
+        for pair in selected_pairs(sc, f, f"network.failures[{k + 1}]"):
             down[index[pair]] |= span
     lost = np.zeros((n_l, n_s), dtype=bool)
     arrival = np.full((n_l, n_s), np.inf)
@@ -537,7 +246,7 @@ class CoupledOverNetwork:
     over the neighbours it uses under the timeout policy (see the module docstring).
     """
 
-    def __init__(self, sc: Any, system: System, control_t: np.ndarray) -> None:
+    def __init__(self, sc: Scenario, system: System, control_t: np.ndarray) -> None:
         net: Network = sc.network if sc.network is not None else Network()
         self._system = system
         g = system.graph
@@ -575,10 +284,6 @@ class CoupledOverNetwork:
         return coupling_in_use(self._policy, topo, have, fresh, fresh[np.arange(fresh.size) ^ 1])  # ^1: reverse link
 
     def __call__(self, k: int, t: float, measured: np.ndarray, desired: DesiredMotion) -> Evaluation:
-        from vsform.core.law import coupled_sum_local, formation_law
-        from vsform.core.unicycle import dynamic_unicycle, kinematic_unicycle
-        from vsform.core.closed_loop import Evaluation
-        from vsform.core.tracking import tracking_error, tracking_error_rate
 
         sysm, d = self._system, desired
         state = measured[None]
@@ -626,42 +331,3 @@ class CoupledOverNetwork:
         out["mean_age_in_use"] = self._age_sum / self._age_n if self._age_n else float("nan")
         out["policy"] = self._policy
         return out
-
-
-def networked_control(sc: Any, system: System, control_t: np.ndarray) -> Any:
-    """The :data:`~vsform.sim.sampled.ControlStep` of a scenario with a ``network`` or a
-    ``leader_follower`` baseline: :class:`CoupledOverNetwork`, or the leader-follower law over the links
-    leader -> follower (:class:`vsform.sim.baselines.LeaderFollowerOverNetwork`)."""
-    if getattr(sc, "leader_follower", None) is not None:
-        from vsform.sim.baselines import LeaderFollowerOverNetwork
-
-        return LeaderFollowerOverNetwork(sc, system, control_t)
-    return CoupledOverNetwork(sc, system, control_t)
-
-
-def uses_network(sc: Any) -> bool:
-    """Whether the sampled loop must hand the law to :func:`networked_control`."""
-    return getattr(sc, "network", None) is not None or getattr(sc, "leader_follower", None) is not None
-
-
-__all__ = [
-    "Channel",
-    "CoupledOverNetwork",
-    "Deliveries",
-    "GilbertElliott",
-    "GraphSwitch",
-    "LinkChannel",
-    "LinkFailure",
-    "Links",
-    "Network",
-    "Topology",
-    "both_directions",
-    "check_network",
-    "deliver",
-    "directed_links_of",
-    "gilbert_elliott_states",
-    "link_channels",
-    "networked_control",
-    "topology_of",
-    "uses_network",
-]

@@ -33,10 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from vsform.errors import ScenarioError, SimulationError
 from vsform.config.profiles import RobotProfile
-from vsform.sim.drive import body_force, body_velocity, wheel_speeds
 from vsform.config.realistic import Plant
+from vsform.errors import ScenarioError, SimulationError
+from vsform.sim.drive import body_force, body_velocity, wheel_speeds
 
 #: The MuJoCo contact softness: time constant (a multiple of the step) and damping ratio.
 _SOLREF_STEPS = 2.0

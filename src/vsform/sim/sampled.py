@@ -16,7 +16,6 @@ for bit and changing one (say the drop rate) leaves the others' draws unchanged.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
@@ -24,27 +23,33 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from vsform.errors import SimulationError
-from vsform.core.formation import DesiredMotion, Formation
-from vsform.core.unicycle import dynamic_unicycle
+from vsform.build import build_system
 from vsform.config.profiles import RobotProfile
-from vsform.sim.drive import WheelModel
 from vsform.config.realistic import Actuation, Sensing
 from vsform.core.closed_loop import Evaluation, System
-from vsform.timebase import instants, time_key
+from vsform.core.formation import DesiredMotion, Formation
+from vsform.core.unicycle import advance_dynamic, advance_kinematic, dynamic_unicycle
+from vsform.errors import SimulationError
+from vsform.record import record
+from vsform.result import Result
+from vsform.sim.baselines import LeaderFollowerOverNetwork
+from vsform.sim.drive import WheelModel
+from vsform.sim.integrate import SolverOptions, integrate
+from vsform.sim.network import CoupledOverNetwork
+from vsform.sim.physics import MujocoPlant
+from vsform.timebase import instants, output_grid, time_key
 
 if TYPE_CHECKING:
-    from vsform.result import Result
     from vsform.config.scenario import Scenario
+    from vsform.result import Result
     from vsform.sim.integrate import SolverOptions
 
 
-def realistic_loop_needed(scenario: Any) -> bool:
+def realistic_loop_needed(scenario: Scenario) -> bool:
     """True when a scenario needs this module: a ``sample_period``, or plant mass/inertia of its own."""
-    if getattr(scenario, "sample_period", None) is not None:
+    if scenario.sample_period is not None:
         return True
-    plant = getattr(scenario, "plant", None)
-    return plant is not None and (plant.mass is not None or plant.inertia is not None)
+    return scenario.plant.mass is not None or scenario.plant.inertia is not None
 
 
 def robot_profiles(scenario: Scenario) -> list[RobotProfile | None]:
@@ -103,57 +108,6 @@ class PlantModel(Protocol):
     def apply(self, body: np.ndarray, wheels: np.ndarray, mask: np.ndarray) -> None: ...
     def advance(self, t0: float, t1: float) -> None: ...
     def jump(self, robot: int, delta: tuple[float, float, float]) -> None: ...
-
-
-def advance_kinematic(pose: np.ndarray, v: np.ndarray, omega: np.ndarray, dt: float) -> np.ndarray:
-    """Exact solution of the kinematic unicycle (10) over ``dt`` at constant (v, omega).
-
-    x(dt) = x + v dt sinc(omega dt / 2) cos(theta + omega dt / 2), likewise y with sin, and
-    theta(dt) = theta + omega dt; sinc(u) = sin(u)/u is evaluated stably, so omega -> 0 is the line.
-
-    Parameters
-    ----------
-    pose : (N, 3); v, omega : (N,); dt [s]. Returns the new (N, 3).
-    """
-    half = 0.5 * omega * dt
-    mid = pose[:, 2] + half
-    s = v * dt * np.sinc(half / np.pi)
-    return np.stack([pose[:, 0] + s * np.cos(mid), pose[:, 1] + s * np.sin(mid), pose[:, 2] + 2.0 * half], axis=-1)
-
-
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(8)
-
-
-def advance_dynamic(
-    state: np.ndarray, force: np.ndarray, torque: np.ndarray, mass: np.ndarray, inertia: np.ndarray, dt: float
-) -> np.ndarray:
-    """Solution of the dynamic unicycle (29) over ``dt`` at constant (F, tau).
-
-    v and omega are linear in time and theta quadratic (exact); x and y are the integrals of
-    v cos(theta), v sin(theta), by composite 8-point Gauss-Legendre quadrature on panels over which the
-    heading turns by at most 0.25 rad (error far below 1e-14 relative).
-
-    Parameters
-    ----------
-    state : (N, 5) (x, y, theta, v, omega); force, torque, mass, inertia : (N,); dt [s].
-    """
-    a = force / mass
-    alpha = torque / inertia
-    v0, w0, th0 = state[:, 3], state[:, 4], state[:, 2]
-    turn = float(np.max(np.abs(w0) * dt + 0.5 * np.abs(alpha) * dt * dt, initial=0.0))
-    panels = max(1, math.ceil(turn / 0.25))
-    edges = np.linspace(0.0, dt, panels + 1)
-    half = 0.5 * (edges[1:] - edges[:-1])
-    s = ((edges[:-1] + half)[:, None] + half[:, None] * _GL_X[None, :]).ravel()[:, None]  # (nodes, 1)
-    w = (half[:, None] * _GL_W[None, :]).ravel()[:, None]
-    v = v0 + a * s
-    th = th0 + w0 * s + 0.5 * alpha * s * s
-    dx = np.sum(w * v * np.cos(th), axis=0)
-    dy = np.sum(w * v * np.sin(th), axis=0)
-    return np.stack(
-        [state[:, 0] + dx, state[:, 1] + dy, th0 + w0 * dt + 0.5 * alpha * dt * dt, v0 + a * dt, w0 + alpha * dt],
-        axis=-1,
-    )
 
 
 class IdealKinematicPlant:
@@ -247,7 +201,6 @@ def make_plant(scenario: Scenario, system: System) -> PlantModel:
     or MuJoCo (:mod:`vsform.sim.physics`)."""
     mass, inertia = true_mass_inertia(scenario, system)
     if scenario.plant.type == "mujoco":
-        from vsform.sim.physics import MujocoPlant
 
         profiles = [p for p in robot_profiles(scenario) if p is not None]
         return MujocoPlant(profiles, system.initial_state, scenario.plant, system.law, mass, inertia)
@@ -294,14 +247,15 @@ def control_step(scenario: Scenario, system: System, control_t: np.ndarray) -> C
     """The law the sampled loop runs at its control instants ``control_t``.
 
     Hook for :mod:`vsform.sim.network`: a scenario with a ``network`` (or a ``leader_follower`` baseline)
-    gets :func:`vsform.sim.network.networked_control`, in which each robot evaluates the law from its own
+    gets :class:`vsform.sim.network.CoupledOverNetwork` (or the leader-follower law), in which each robot evaluates the law from its own
     measured state and the messages its neighbours' channels delivered; otherwise
     :meth:`System.evaluate` on the measured states of all robots.
     """
-    from vsform.sim.network import networked_control, uses_network
 
-    if uses_network(scenario):
-        return networked_control(scenario, system, control_t)  # type: ignore[no-any-return]
+    if scenario.leader_follower is not None:  # the leader-follower law over the links leader -> follower
+        return LeaderFollowerOverNetwork(scenario, system, control_t)
+    if scenario.network is not None:
+        return CoupledOverNetwork(scenario, system, control_t)
     return lambda k, t, measured, desired: system.evaluate(np.array([t]), measured[None], desired)
 
 
@@ -319,9 +273,8 @@ def simulate_realistic(
     """
     if scenario.sample_period is not None:
         return simulate_sampled(scenario, progress=progress)
-    from vsform.sim.integrate import SolverOptions, integrate, output_grid, record
 
-    system = System.from_scenario(scenario)
+    system = build_system(scenario)
     mass, inertia = true_mass_inertia(scenario, system)
     msys = MismatchedSystem.of(system, mass, inertia)
     if options is None:
@@ -355,9 +308,8 @@ def simulate_sampled(
     SimulationError
         If the state becomes non-finite or a desired speed vanishes.
     """
-    from vsform.sim.integrate import output_grid
 
-    system = System.from_scenario(scenario)
+    system = build_system(scenario)
     n, k = system.n_robots, system.state_size
     h = float(scenario.sample_period)  # type: ignore[arg-type]
     duration = scenario.duration
@@ -465,7 +417,6 @@ def pack_result(
 ) -> Result:
     """A :class:`~vsform.result.Result` of a sampled run: errors (14) and desired motion from the true
     states; velocities and (dynamic) forces as actually applied."""
-    from vsform.result import Result
 
     ev = system.evaluate(t, states)
     d = ev.desired

@@ -30,7 +30,9 @@ import numpy as np
 
 from vsform.core.metrics import first_perturbation, formation_index, time_below, tracking_error_norm
 from vsform.result import Result, atomic_path
-from vsform.config.scenario import Scenario, scenario_from_dict
+from vsform.config.scenario import Scenario
+from vsform.config.load import scenario_from_dict
+from vsform.build import build_system
 
 PLANTS = ("ideal", "sampled", "mujoco")
 GRAPHS = ("uncoupled", "coupled")
@@ -352,7 +354,7 @@ def run_experiment(
     simulate_case : ``simulate_case(name, scenario)`` runs one case (default :func:`vsform.sim.integrate.simulate`)
     mismatch : also run :func:`mismatch_study` into ``out`` (``mismatch.{json,md}``, ``mismatch-errors.png``)
     """
-    from vsform.sim.integrate import simulate
+    from vsform.sim.run import simulate
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -400,7 +402,7 @@ def aligned_dynamic_scenario(base: Scenario, mass: float, inertia: float, gains:
     d["defaults"] = dict(d["defaults"], mass=mass, inertia=inertia,
                          gains=dict(d["defaults"]["gains"], c_vx=gains[0], c_vv=gains[1], c_omega=gains[2]))
     sc = scenario_from_dict(d, "mismatch")
-    des = System.from_scenario(sc).formation.desired(np.array([0.0]))
+    des = build_system(sc).formation.desired(np.array([0.0]))
     for i, r in enumerate(d["robots"]):
         r["pose"] = [float(des.x[0, i]), float(des.y[0, i]), float(des.theta[0, i])]
         r["velocity"] = [float(des.v[0, i]), float(des.omega[0, i])]
@@ -425,7 +427,7 @@ def mismatch_study(
     """
     from vsform.studies import paper
     from vsform.config.profiles import EPUCK
-    from vsform.sim.integrate import simulate
+    from vsform.sim.run import simulate
 
     base = aligned_dynamic_scenario(paper.section5(True), EPUCK.mass, EPUCK.inertia, (15.0, 15.0, 15.0), duration)
     d = base.to_dict()

@@ -27,7 +27,8 @@ from vsform.core.metrics import (
     tracking_error_norm,
 )
 from vsform.result import Result, atomic_path
-from vsform.config.scenario import Scenario, load_scenario
+from vsform.config.scenario import Scenario
+from vsform.config.load import load_scenario
 
 CASES = (
     "kinematic-connected",
@@ -55,7 +56,7 @@ def scenario_dir() -> Path:
     packaged = resources.files("vsform") / "scenarios"
     if packaged.is_dir():
         return Path(str(packaged))
-    return Path(__file__).resolve().parents[2] / "scenarios"
+    return Path(__file__).resolve().parents[3] / "scenarios"
 
 
 def scenario(case: str) -> Scenario:
@@ -365,7 +366,7 @@ def run_paper(
     ``simulate_case(name, scenario)`` runs one case (default :func:`vsform.sim.integrate.simulate`); the
     command line passes one that shows progress.
     """
-    from vsform.sim.integrate import simulate
+    from vsform.sim.run import simulate
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

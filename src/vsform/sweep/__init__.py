@@ -324,7 +324,8 @@ def load_sweep(path: str | Path) -> tuple[Sweep, dict[str, Any], str]:
     ScenarioError
         Naming the file, the field path and the rule.
     """
-    from vsform.config.scenario import format_validation_error, read_scenario_data
+    from vsform.config.validation import format_validation_error
+    from vsform.config.load import read_scenario_data
 
     p = Path(path)
     data = read_scenario_data(p)
@@ -413,7 +414,7 @@ def check_metrics(sweep: Sweep, specs: Sequence[RunSpec], durations: Sequence[fl
 
 def _scenario(spec: RunSpec, base: dict[str, Any], source: str) -> Any:
     """The scenario of a planned run; a ScenarioError names the run."""
-    from vsform.config.scenario import scenario_from_dict
+    from vsform.config.load import scenario_from_dict
 
     try:
         return scenario_from_dict(base, source, spec.overrides)
@@ -449,7 +450,7 @@ def route(
     """
     from vsform.engine.ensemble import check_supported, unsupported_features
     from vsform.engine.fixed import _multiple, output_times
-    from vsform.core.closed_loop import build_graph
+    from vsform.build import build_graph
 
     eng = sweep.engine
     out: list[Route] = []
@@ -590,8 +591,8 @@ def run_metrics(result: Any, options: MetricOptions) -> dict[str, float]:
 
 def run_one(task: RunTask) -> dict[str, Any]:
     """Run one planned run (in a worker): simulate, measure, return its record (plain data)."""
-    from vsform.config.scenario import scenario_from_dict
-    from vsform.sim.integrate import simulate
+    from vsform.config.load import scenario_from_dict
+    from vsform.sim.run import simulate
 
     spec = task.spec
     t0 = time.perf_counter()
@@ -675,7 +676,7 @@ def run_batch(task: BatchTask) -> list[dict[str, Any]]:
     """
     if task.engine is None:
         return [run_one(RunTask(spec, task.base, task.source, task.metrics)) for spec in task.specs]
-    from vsform.config.scenario import scenario_from_dict
+    from vsform.config.load import scenario_from_dict
 
     t0 = time.perf_counter()
     scenarios = (list(task.scenarios) if task.scenarios
@@ -1047,7 +1048,7 @@ def report_runs(path: str | Path, out: str | Path, run_ids: Sequence[str]) -> li
         If a run id is not in the sweep's plan (the message lists a few that are).
     """
     from vsform.views.report import write_report
-    from vsform.sim.integrate import simulate
+    from vsform.sim.run import simulate
 
     sweep, base, source = load_sweep(path)
     specs = {s.run_id: s for s in plan(sweep, base, source, path=path)}

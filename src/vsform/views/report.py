@@ -189,8 +189,8 @@ def graph_edges(scenario: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np
     """The communication graph of a resolved scenario: 0-based edges (E, 2), whether each carries a
     coupling (E,) (False for every edge of a tracking-only scenario), and the gains (E, 3)
     (ct_x, ct_y, ct_theta)."""
-    from vsform.config.scenario import scenario_from_dict
-    from vsform.core.closed_loop import build_graph
+    from vsform.config.load import scenario_from_dict
+    from vsform.build import build_graph
 
     sc = scenario_from_dict(dict(scenario), "result.scenario")
     g = build_graph(sc)
@@ -742,8 +742,8 @@ def _resolve_check(result: Result, check_report: Any) -> tuple[dict[str, Any] | 
         return report, "" if report is not None else "the check report given is not one vsform wrote"
     if not result.scenario:
         return None, "no scenario recorded: the conditions were not checked"
-    from vsform.core.conditions import check
-    from vsform.config.scenario import scenario_from_dict
+    from vsform.sim.check import check
+    from vsform.config.load import scenario_from_dict
 
     try:
         return check(scenario_from_dict(dict(result.scenario), "result.scenario")).to_dict(), ""

@@ -14,23 +14,26 @@ Quick use::
     I = vsform.formation_index(res)
 """
 
-from vsform.studies import paper
-from vsform.core.conditions import CheckReport
-from vsform.sim.check import check
-from vsform.errors import ScenarioError, SimulationError, VsformError
-from vsform.core.metrics import decay_rate, formation_index, time_below, tracking_error_norm
-from vsform.result import Result, load_result
-from vsform.config.scenario import Scenario
+from vsform import legacy
 from vsform.config.load import load_scenario, scenario_from_dict
+from vsform.config.scenario import Scenario
+from vsform.core.conditions import CheckReport
+from vsform.core.metrics import decay_rate, formation_index, time_below, tracking_error_norm
+from vsform.errors import ScenarioError, SimulationError, VsformError
+from vsform.result import Result, load_result
+from vsform.sim.check import check
 from vsform.sim.integrate import SolverOptions
 from vsform.sim.run import simulate
+from vsform.studies import paper
+from vsform.version import __version__
 
 CITATION = (
     "A. Sadowska, T. van den Broek, H. Huijberts, N. van de Wouw, D. Kostić, H. Nijmeijer, "
     "A virtual structure approach to formation control of unicycle mobile robots using mutual coupling, "
     "International Journal of Control 84(11), 1886-1902, 2011."
 )
-__version__ = "0.1.0"
+
+legacy.install()  # the module paths of 0.1 (vsform.scenario, vsform.system, ...), for one release
 
 __all__ = [
     "CITATION",

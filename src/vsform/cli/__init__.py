@@ -390,7 +390,7 @@ def run_summary(result: Any, report: Any, source: str, overrides: list[str], wal
 
 
 def _resolved_header(source: str, overrides: list[str]) -> str:
-    from vsform import __version__
+    from vsform.version import __version__
 
     lines = [f"# Resolved by vsform {__version__} from {source}" + (" with" if overrides else "") + ":"]
     lines += [f"#   --set {o}" for o in overrides]

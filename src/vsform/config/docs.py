@@ -21,7 +21,7 @@ from pydantic_core import PydanticUndefined
 from vsform.config import scenario as sc_mod
 from vsform.config.network import Channel
 from vsform.expr import ALLOWED_FUNCTIONS
-from vsform.result import atomic_path
+from vsform.io import atomic_path
 
 DOC_PATH = Path(__file__).resolve().parents[3] / "docs" / "scenario.md"
 

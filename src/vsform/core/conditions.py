@@ -20,7 +20,7 @@ from scipy.ndimage import maximum_filter1d
 
 from vsform.core.closed_loop import System
 from vsform.errors import SimulationError
-from vsform.result import plain_data
+from vsform.io import plain_data
 
 PE_GEOMETRIC_MEAN_MIN = 1e-8
 """PE is judged to hold when mu**(1/N) (a geometric mean of |omega_di|) exceeds this [rad/s]."""

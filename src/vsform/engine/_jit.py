@@ -3,6 +3,13 @@
 ``HAVE_NUMBA`` says which. :func:`njit` compiles with the settings every kernel of the engine uses
 (numpy's error model, so that divisions carry no zero checks and loops stay vectorisable; on-disk
 cache); without numba it returns the plain Python function, so that modules import either way.
+:func:`jitable` lets compiled code call a plain function of the core (:mod:`vsform.core.arith`, the
+law written once) as it is: numba compiles that same function object, inlined, where a kernel calls it.
+
+On-disk caches: numba checks a cached kernel against its own source file only, not against the files
+of the functions it inlines (:mod:`vsform.core.arith`, :mod:`.fastmath`; numba's documented limitation).
+After editing one of those in a checkout, delete ``src/vsform/engine/__pycache__/*.nb[ic]``, or set
+``NUMBA_CACHE_DIR`` to a fresh directory, before trusting the compiled engine.
 """
 
 from __future__ import annotations
@@ -14,11 +21,15 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 try:  # pragma: no cover - depends on the environment
     import numba as _numba
+    from numba.extending import register_jitable as _register_jitable
 
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover
     _numba = None  # type: ignore[assignment]
+    _register_jitable = None
     HAVE_NUMBA = False
+
+_registered: set[int] = set()  # ids of the functions given to jitable (numba registers each once)
 
 
 def njit(func: F) -> F:
@@ -26,6 +37,21 @@ def njit(func: F) -> F:
     if _numba is None:
         return func
     return _numba.njit(cache=True, error_model="numpy", nogil=True)(func)  # type: ignore[return-value]
+
+
+def jitable(func: F) -> F:
+    """Register a plain Python function so that numba compiles it, inlined, where compiled code calls it.
+
+    Returns ``func`` itself, unchanged: numpy keeps calling it on arrays, and a kernel that calls it
+    (by the same name, the same object) gets it compiled into its own loop (``inline='always'``, as
+    :func:`njit_inline`). This is how the engine uses the core's arithmetic (:mod:`vsform.core.arith`)
+    without a second copy, and without the core importing numba. Without numba: ``func``, nothing done.
+    """
+    if _register_jitable is None or id(func) in _registered:
+        return func
+    _register_jitable(inline="always")(func)
+    _registered.add(id(func))
+    return func
 
 
 def njit_inline(func: F) -> F:

@@ -12,7 +12,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from vsform.errors import ScenarioError
-from vsform.result import atomic_path
+from vsform.io import atomic_path
 from vsform.runtime.bus import LOOPBACK, BusConfig
 from vsform.runtime.messages import RUN_ID
 

@@ -28,11 +28,16 @@ from typing import Any
 
 import numpy as np
 
+from vsform.build import build_system
+from vsform.config.load import scenario_from_dict
+from vsform.config.profiles import EPUCK
+from vsform.config.scenario import Scenario
 from vsform.core.metrics import first_perturbation, formation_index, time_below, tracking_error_norm
 from vsform.result import Result, atomic_path
-from vsform.config.scenario import Scenario
-from vsform.config.load import scenario_from_dict
-from vsform.build import build_system
+from vsform.sim.run import simulate
+from vsform.studies.cases import section5
+from vsform.studies.findings import decay_finding, larger_finding, peak_window
+from vsform.views import plot
 
 PLANTS = ("ideal", "sampled", "mujoco")
 GRAPHS = ("uncoupled", "coupled")
@@ -87,11 +92,10 @@ def lab_scenario(base: Scenario, lab: LabSetup, plant: str, name: str) -> Scenar
 
 def experiment_scenarios(lab: LabSetup = LabSetup(), *, mujoco: bool = True) -> dict[str, Scenario]:
     """The cases ``<plant>-<graph>`` of the study, ideal ones from the shipped paper scenarios."""
-    from vsform.studies import paper
 
     out: dict[str, Scenario] = {}
     for graph in GRAPHS:
-        base = paper.section5(coupled=graph == "coupled")
+        base = section5(coupled=graph == "coupled")
         out[f"ideal-{graph}"] = base
         out[f"sampled-{graph}"] = lab_scenario(base, lab, "ideal", f"epuck-sampled-{graph}")
         if mujoco:
@@ -240,10 +244,9 @@ def experiment_claims(rows: dict[str, dict[str, Any]], results: dict[str, Result
     and what the realistic loop costs.
 
     "smaller I": pointwise, the coupled index below the uncoupled one on at least
-    :data:`vsform.paper.SHARE_MIN` of the samples before the perturbation and after the perturbation-peak
-    window (:func:`vsform.paper.peak_window`); "recovery": faster decay on both of
-    :func:`vsform.paper.decay_finding`'s measures (time to 5 % of the peak and fitted rate)."""
-    from vsform.studies.paper import decay_finding, larger_finding, peak_window
+    :data:`vsform.studies.findings.SHARE_MIN` of the samples before the perturbation and after the perturbation-peak
+    window (:func:`vsform.studies.findings.peak_window`); "recovery": faster decay on both of
+    :func:`vsform.studies.findings.decay_finding`'s measures (time to 5 % of the peak and fitted rate)."""
 
     claims = []
     plants = [p for p in PLANTS if f"{p}-coupled" in rows]
@@ -296,7 +299,6 @@ def write_figures(results: dict[str, Result], out: Path) -> list[Path]:
     """The analogues of Figure 12 (paths) and Figure 13 (index) for every plant of ``results``."""
     import matplotlib.pyplot as plt
 
-    from vsform.views import plot
 
     plants = [p for p in PLANTS if f"{p}-coupled" in results]
     t_p, _ = first_perturbation(results[f"{plants[0]}-coupled"])
@@ -354,7 +356,6 @@ def run_experiment(
     simulate_case : ``simulate_case(name, scenario)`` runs one case (default :func:`vsform.sim.integrate.simulate`)
     mismatch : also run :func:`mismatch_study` into ``out`` (``mismatch.{json,md}``, ``mismatch-errors.png``)
     """
-    from vsform.sim.run import simulate
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -394,7 +395,6 @@ def aligned_dynamic_scenario(base: Scenario, mass: float, inertia: float, gains:
     """``base`` with the dynamic law (36), model values ``mass``, ``inertia``, gains (c^vx, c^vv, c^omega),
     every robot starting exactly on its desired trajectory (pose and (v_d, omega_d)), no perturbation:
     with a matched plant the errors (14) stay zero, so whatever appears is the mismatch's doing."""
-    from vsform.core.closed_loop import System
 
     d = base.to_dict()
     d.update(law="dynamic", duration=duration, perturbations=[], tracking_only=False,
@@ -425,11 +425,8 @@ def mismatch_study(
     Returns ``{"<what>-<rho>": {max tracking error [m], mean I over the last 10 s [m^2], max |ve|}}``;
     with ``out`` also writes ``mismatch.json``, ``mismatch.md`` and ``mismatch-errors.png`` there.
     """
-    from vsform.studies import paper
-    from vsform.config.profiles import EPUCK
-    from vsform.sim.run import simulate
 
-    base = aligned_dynamic_scenario(paper.section5(True), EPUCK.mass, EPUCK.inertia, (15.0, 15.0, 15.0), duration)
+    base = aligned_dynamic_scenario(section5(True), EPUCK.mass, EPUCK.inertia, (15.0, 15.0, 15.0), duration)
     d = base.to_dict()
     rows: dict[str, dict[str, float]] = {}
     runs: dict[str, Result] = {}
@@ -457,7 +454,6 @@ def mismatch_study(
     if out is not None:
         import matplotlib.pyplot as plt
 
-        from vsform.views import plot
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)

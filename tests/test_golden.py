@@ -20,6 +20,13 @@ and why (a refactoring must never need it)::
 
 How the runs are made (which public functions, the sampling) lives in tests/golden/record.py, shared
 by this test and the recorder; should a public name move, repoint the small functions at its top.
+
+Tolerance: rtol = atol = 1e-12 (on the recording's platform the runs are in fact bit for bit the same,
+run after run). The last bits also depend on the platform: NumPy's AVX-512 kernels of exp, log, arctan2,
+power... differ by an ulp from its AVX2/baseline ones, and a few runs amplify that (an adaptive solver
+that then takes other steps). So where the platform (manifest "platform": library versions, NumPy's SIMD
+targets, libc) is not the recording's, an item's measured ``other_platform`` tolerance applies where it
+has one (a handful of items; see the manifest and record.py --derive-tolerances); 1e-12 everywhere else.
 """
 
 from __future__ import annotations
@@ -49,11 +56,17 @@ def _recorder() -> Any:
 record = _recorder()
 MANIFEST: dict[str, Any] = json.loads((GOLDEN / "manifest.json").read_text(encoding="utf-8"))
 TOL = MANIFEST["tolerance"]
+SAME_PLATFORM = record.platform_fingerprint() == MANIFEST.get("platform")
 
 
-def _tol(entry: dict[str, Any]) -> tuple[float, float]:
+def _tol(entry: dict[str, Any]) -> tuple[float, float, set[str]]:
+    """(rtol, atol, exempt numbers) for one golden item: 1e-12 on the recording's platform, else the
+    item's measured other-platform tolerance where it has one."""
     t = entry.get("tolerance", TOL)
-    return float(t["rtol"]), float(t["atol"])
+    if not SAME_PLATFORM and "other_platform" in entry:
+        t = entry["other_platform"]
+        return float(t["rtol"]), float(t["atol"]), set(t.get("exempt", ()))
+    return float(t["rtol"]), float(t["atol"]), set()
 
 
 def assert_arrays(got: dict[str, np.ndarray], golden_file: str, label: str, rtol: float, atol: float) -> None:
@@ -66,11 +79,12 @@ def assert_arrays(got: dict[str, np.ndarray], golden_file: str, label: str, rtol
             np.testing.assert_allclose(g, w, rtol=rtol, atol=atol, err_msg=f"{label}: {name}")
 
 
-def number_mismatches(got: dict[str, Any], want: dict[str, Any], rtol: float, atol: float) -> list[str]:
+def number_mismatches(got: dict[str, Any], want: dict[str, Any], rtol: float, atol: float,
+                      exempt: frozenset[str] | set[str] = frozenset()) -> list[str]:
     """Paths whose number differs (None, nan, inf: only equal to themselves), or that are only on one side."""
     bad = [f"{k}: only in the golden" for k in want if k not in got]
     bad += [f"{k}: not in the golden" for k in got if k not in want]
-    for k in want.keys() & got.keys():
+    for k in (want.keys() & got.keys()) - exempt:
         g, w = got[k], want[k]
         if g is None or w is None:
             ok = g is None and w is None
@@ -85,9 +99,10 @@ def number_mismatches(got: dict[str, Any], want: dict[str, Any], rtol: float, at
     return sorted(bad)
 
 
-def assert_document(got: dict[str, Any], want: dict[str, Any], label: str, rtol: float, atol: float) -> None:
+def assert_document(got: dict[str, Any], want: dict[str, Any], label: str, rtol: float, atol: float,
+                    exempt: frozenset[str] | set[str] = frozenset()) -> None:
     """Numbers (to rtol/atol) and verdicts (exactly) of a JSON document."""
-    bad = number_mismatches(got["numbers"], want["numbers"], rtol, atol)
+    bad = number_mismatches(got["numbers"], want["numbers"], rtol, atol, exempt)
     assert not bad, f"{label}: {len(bad)} number(s) differ:\n  " + "\n  ".join(bad[:25])
     diff = {k: (got["verdicts"].get(k), want["verdicts"].get(k))
             for k in got["verdicts"].keys() | want["verdicts"].keys()
@@ -98,7 +113,7 @@ def assert_document(got: dict[str, Any], want: dict[str, Any], label: str, rtol:
 @pytest.mark.parametrize("rel", sorted(MANIFEST["scenarios"]))
 def test_scenario_matches_golden(rel: str, tmp_path: Path) -> None:
     entry = MANIFEST["scenarios"][rel]
-    rtol, atol = _tol(entry)
+    rtol, atol, exempt = _tol(entry)
     got = record.run_scenario(rel, entry["overrides"], tmp_path)
     assert got["n_t"] == entry["n_t"], f"{rel}: {got['n_t']} output samples, golden {entry['n_t']}"
     assert got["names"] == entry["names"]
@@ -106,20 +121,21 @@ def test_scenario_matches_golden(rel: str, tmp_path: Path) -> None:
     assert_arrays(got["arrays"], entry["file"], f"{rel} (vsform.simulate)", rtol, atol)
     assert_arrays(got["saved_arrays"], entry["file"], f"{rel} (vsform run: result.nc)", rtol, atol)
     assert got["check"] == entry["check"], f"{rel}: vsform.check verdicts differ"
-    assert_document(got["summary"], entry["summary"], f"{rel} (vsform run: summary.json)", rtol, atol)
+    assert_document(got["summary"], entry["summary"], f"{rel} (vsform run: summary.json)", rtol, atol, exempt)
 
 
 @pytest.mark.skipif(MANIFEST.get("paper") is None, reason="no golden of `vsform paper` recorded")
 def test_paper_matches_golden(tmp_path: Path) -> None:
     entry = MANIFEST["paper"]
-    rtol, atol = _tol(entry)
     got = record.run_paper(tmp_path / "paper")
     assert sorted(got["cases"]) == sorted(entry["cases"])
     for key, case in entry["cases"].items():
         g = got["cases"][key]
         for field in ("n_t", "n_robots", "trajectory_columns", "index_columns"):
             assert g[field] == case[field], f"{key}: {field} {g[field]!r}, golden {case[field]!r}"
+        rtol, atol, _ = _tol(case)
         assert_arrays(g["arrays"], case["file"], f"vsform paper: {key}", rtol, atol)
     assert sorted(got["documents"]) == sorted(entry["documents"])
     for key, doc in entry["documents"].items():
-        assert_document(got["documents"][key], doc, f"vsform paper: {doc['file']}", rtol, atol)
+        rtol, atol, exempt = _tol(doc)
+        assert_document(got["documents"][key], doc, f"vsform paper: {doc['file']}", rtol, atol, exempt)

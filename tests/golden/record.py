@@ -13,6 +13,21 @@ results changed and why::
 ``PYTHONPATH=/tmp/base/src .venv/bin/python tests/golden/record.py``; PYTHONPATH wins over the
 editable install).
 
+Run after run on one machine the results are the same bit for bit (MuJoCo included; no threads). On
+another platform they are not: NumPy's AVX-512 kernels of exp, log, arctan2, power, tanh... differ
+by an ulp from its AVX2 and baseline ones, and a few runs amplify it (dynamic-mismatch's adaptive
+solver then takes other steps). The manifest records the platform, and, per item, the tolerance
+that holds elsewhere where it exceeds 1e-12 (``other_platform``), measured on this machine by
+recording with NumPy's AVX-512 and then its AVX2 targets switched off (numba compiled for older
+processors too, although that changed nothing; NumPy with AVX-512 but without its ICL and SPR
+targets gives the same bits as this machine)::
+
+    NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL AVX512_SPR" NUMBA_CPU_NAME=haswell \
+      NUMBA_CACHE_DIR=/tmp/nb-v3 .venv/bin/python tests/golden/record.py --out /tmp/g-v3
+    NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4 AVX512_ICL AVX512_SPR" NUMBA_CPU_NAME=generic \
+      NUMBA_CACHE_DIR=/tmp/nb-v2 .venv/bin/python tests/golden/record.py --out /tmp/g-v2
+    .venv/bin/python tests/golden/record.py --derive-tolerances tests/golden /tmp/g-v3 /tmp/g-v2
+
 Only vsform's stable public interface is used: ``vsform.load_scenario``, ``vsform.simulate``,
 ``vsform.check``, ``vsform.formation_index``, ``vsform.load_result`` and the ``vsform`` command
 (``vsform run FILE --out DIR`` and ``vsform paper --out DIR``), reached through its console-script
@@ -248,15 +263,30 @@ def run_paper(out: Path) -> dict[str, Any]:
     return {"cases": cases, "documents": docs, "seconds": seconds}
 
 
-def versions() -> dict[str, str]:
+def numpy_simd() -> list[str]:
+    """NumPy's SIMD dispatch targets in use on this machine (its exp, log, arctan2, power... differ by an
+    ulp between the AVX-512 kernels and the AVX2/baseline ones)."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+    except ImportError:  # pragma: no cover - another numpy layout
+        return ["unknown"]
+    return [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
+
+
+def platform_fingerprint() -> dict[str, Any]:
+    """What the last bits of the results depend on besides vsform: library versions, NumPy's SIMD
+    targets, the C library, the processor architecture. The goldens hold to RTOL/ATOL where it is the
+    recording's; elsewhere each item's measured ``other_platform`` tolerance applies (see the test)."""
     import importlib.metadata as md
 
-    v = {"python": platform.python_version(), "machine": platform.machine(), "processor": platform.processor()}
-    for pkg in ("numpy", "scipy", "numba", "mujoco", "sympy"):
+    v: dict[str, Any] = {"python": platform.python_version(), "machine": platform.machine(),
+                         "libc": " ".join(platform.libc_ver())}
+    for pkg in ("numpy", "scipy", "numba", "llvmlite", "mujoco"):
         try:
             v[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
             v[pkg] = "absent"
+    v["numpy_simd"] = numpy_simd()
     return v
 
 
@@ -266,7 +296,8 @@ def record(out: Path, only: list[str] | None, paper: bool) -> None:
     manifest_path = out / "manifest.json"
     manifest: dict[str, Any] = {
         "base_commit": BASE_COMMIT,
-        "recorded_with": {**versions(), "vsform_from": str(Path(api().__file__).parent)},
+        "recorded_with": {"vsform_from": str(Path(api().__file__).parent)},
+        "platform": platform_fingerprint(),
         "tolerance": {"rtol": RTOL, "atol": ATOL},
         "max_samples": MAX_SAMPLES,
         "scenarios": {},
@@ -331,7 +362,7 @@ def compare(a: Path, b: Path) -> int:
                     d = np.nanmax(np.abs(x - y)) if x.shape == y.shape else "shape"
                     print(f"{f}:{k}: differs (max abs {d})")
                     bad += 1
-    strip = ("seconds_at_recording", "recorded_with")
+    strip = ("seconds_at_recording", "recorded_with", "platform", "other_platform")
 
     def clean(x: Any) -> Any:
         if isinstance(x, dict):
@@ -358,15 +389,112 @@ def compare(a: Path, b: Path) -> int:
     return 1 if bad else 0
 
 
+def _need(got: Any, want: Any) -> float:
+    """The smallest tol with |got - want| <= tol + tol |want| everywhere (non-finite values: 0 if equal)."""
+    g, w = np.asarray(got, dtype=float), np.asarray(want, dtype=float)
+    finite = np.isfinite(g) & np.isfinite(w)
+    if not np.array_equal(np.isfinite(g), np.isfinite(w)) or not np.array_equal(g[~finite], w[~finite],
+                                                                                  equal_nan=True):
+        return math.inf
+    return float(np.max(np.abs(g[finite] - w[finite]) / (1 + np.abs(w[finite])))) if finite.any() else 0.0
+
+
+def _needs_of_numbers(want: dict[str, Any], got: dict[str, Any]) -> tuple[float, list[str]]:
+    """(tol, exempt): the tolerance the numbers need, and the integers that differ (solver counters:
+    the adaptive steps change with the last bit)."""
+    tol, exempt = 0.0, []
+    for k, w in want.items():
+        g = got.get(k)
+        if isinstance(w, int) and isinstance(g, int):
+            if g != w:
+                exempt.append(k)
+        elif (w is None) != (g is None):
+            tol = math.inf
+        elif w is not None:
+            tol = max(tol, _need(g, w))
+    return tol, exempt
+
+
+def _rounded(tol: float) -> float:
+    return max(RTOL, 10.0 ** math.ceil(math.log10(tol))) if tol > 0 else RTOL
+
+
+def derive_tolerances(golden: Path, others: list[Path]) -> int:
+    """Write into GOLDEN's manifest, for each item, the tolerance that holds against recordings made
+    on other platforms (OTHERS), where it exceeds RTOL/ATOL, as ``other_platform``."""
+    path = golden / "manifest.json"
+    m = json.loads(path.read_text(encoding="utf-8"))
+    recs = [(o, json.loads((o / "manifest.json").read_text(encoding="utf-8"))) for o in others]
+
+    def label(o: Path, mo: dict[str, Any]) -> str:
+        p = mo.get("platform") or {}
+        return "numpy SIMD " + ("+".join(p.get("numpy_simd", [])) or "baseline only") if p else o.name
+
+    def measure(items: list[tuple[str, dict[str, Any] | None, str | None]], entry: dict[str, Any]) -> None:
+        """items: (what, numbers of the golden or None, npz file or None), each measured against OTHERS."""
+        measured: dict[str, float] = {}
+        exempt: set[str] = set()
+        for o, mo in recs:
+            tol = 0.0
+            for kind, numbers, file in items:
+                if file is not None:
+                    with np.load(golden / file) as zw, np.load(o / file) as zg:
+                        for k in zw.files:
+                            tol = max(tol, _need(zg[k], zw[k]) if zg[k].shape == zw[k].shape else math.inf)
+                if numbers is not None:
+                    t, ex = _needs_of_numbers(numbers, kind_lookup(mo, kind))
+                    tol = max(tol, t)
+                    exempt |= set(ex)
+            measured[label(o, mo)] = tol
+        worst = max(measured.values(), default=0.0)
+        entry.pop("other_platform", None)
+        if worst > RTOL or exempt:
+            tol = _rounded(worst)
+            entry["other_platform"] = {
+                "rtol": tol, "atol": tol, "exempt": sorted(exempt), "measured": measured,
+                "why": "the same code on another platform (here NumPy without its AVX-512 kernels, whose exp, "
+                       "log, arctan2, power... differ by an ulp) gives results that differ by this much; "
+                       + ("the adaptive solver then takes other steps (its counters, exempt, differ); "
+                          if exempt else "") + "on the recording's platform the goldens hold bit for bit",
+            }
+
+    def kind_lookup(mo: dict[str, Any], kind: str) -> dict[str, Any]:
+        where, _, key = kind.partition(":")
+        if where == "scenario":
+            return mo["scenarios"][key]["summary"]["numbers"]
+        return mo["paper"]["documents"][key]["numbers"]
+
+    for rel, e in m["scenarios"].items():
+        measure([(f"scenario:{rel}", e["summary"]["numbers"], e["file"])], e)
+    if m.get("paper"):
+        for c in m["paper"]["cases"].values():
+            measure([("paper:", None, c["file"])], c)
+        for key, d in m["paper"]["documents"].items():
+            measure([(f"paper:{key}", d["numbers"], None)], d)
+    path.write_text(json.dumps(m, indent=1) + "\n", encoding="utf-8")
+    for rel, e in [*m["scenarios"].items(), *(m.get("paper") or {}).get("cases", {}).items(),
+                   *(m.get("paper") or {}).get("documents", {}).items()]:
+        if "other_platform" in e:
+            op = e["other_platform"]
+            print(f"{rel}: other platforms {op['rtol']:g} (measured {op['measured']}), exempt {op['exempt']}")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=GOLDEN, help="where to write (default: tests/golden)")
     ap.add_argument("--only", nargs="*", help="scenario files (relative paths) to re-record; the rest is kept")
     ap.add_argument("--no-paper", action="store_true", help="leave `vsform paper` out")
     ap.add_argument("--compare", nargs=2, type=Path, metavar=("DIR1", "DIR2"), help="compare two recordings")
+    ap.add_argument("--derive-tolerances", nargs="+", type=Path, metavar="DIR",
+                    help="GOLDEN OTHER...: write into GOLDEN's manifest the tolerances that hold against "
+                         "recordings made on other platforms")
     args = ap.parse_args()
     if args.compare:
         return compare(*args.compare)
+    if args.derive_tolerances:
+        golden, *others = args.derive_tolerances
+        return derive_tolerances(golden, others)
     record(args.out, args.only, paper=not args.no_paper and not args.only)
     return 0
 

@@ -44,7 +44,7 @@ def test_separation_and_bearing_converge_exponentially_at_their_gains():
     np.testing.assert_allclose(ep, ep[0] * np.exp(-LF["k_psi"] * r.t)[:, None], rtol=0, atol=1e-7)
     assert np.all(np.abs(el[0]) > 0.1)  # the test starts far from the set point
     # and the shape is reached (the followers' headings are stable internal dynamics)
-    from vsform.core.metrics import formation_index
+    from vsform.result import formation_index
 
     index = formation_index(r)
     assert index[-1] < 1e-3 * index[0]

@@ -21,7 +21,7 @@ from vsform import cli
 from vsform.cli import app
 from vsform.sim.check import check
 from vsform.errors import ScenarioError
-from vsform.core.metrics import formation_index
+from vsform.result import formation_index
 from vsform.result import load_result
 from vsform.config.starter import STARTER_YAML
 from vsform.config.load import load_scenario

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vsform import paper
-from vsform.core.metrics import formation_index
+from vsform.result import formation_index
 
 KNOWN_DISCREPANCIES = {"F15a", "F15b", "F15c"}
 """Findings our ideal-robot analogue of Section 5 does not reproduce (reported, not tuned away; README,

@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from vsform import paper
 from vsform.errors import ScenarioError
-from vsform.core.metrics import formation_index, tracking_error_norm
+from vsform.result import formation_index, tracking_error_norm
 from vsform.core.unicycle import dynamic_unicycle, unicycle_closed_form
 from vsform.config.profiles import EPUCK, RobotProfile, profile
 from vsform.sim.drive import WheelModel, body_force, body_velocity, quantise, saturate, wheel_speeds, wheel_torques

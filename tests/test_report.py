@@ -21,7 +21,7 @@ from hypothesis.extra import numpy as hnp
 from vsform import paper
 from vsform.sim.check import check
 from vsform.errors import ScenarioError
-from vsform.core.metrics import formation_index, tracking_error_norm
+from vsform.result import formation_index, tracking_error_norm
 from vsform.views.report import (
     REPORT_NAME,
     UID_CURSOR,

@@ -1,7 +1,7 @@
 import numpy as np
 from conftest import triangle
 
-from vsform.core.metrics import formation_index
+from vsform.result import formation_index
 from vsform.result import load_result
 from vsform.sim.run import simulate
 

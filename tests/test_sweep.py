@@ -359,7 +359,7 @@ def test_workers_build_the_scenarios_the_planner_did_not_ship(tmp_path, monkeypa
     path = write_engine_sweep(tmp_path, "ship", {"kind": "ensemble", "step": 0.025}, samples=None,
                               cases={"coupled": {}})
     shipped = run_sweep(path, tmp_path / "shipped", workers=1)
-    monkeypatch.setattr(sweep_module, "SHIP_BYTES", 1)  # the first run's scenario only: its batch rebuilds all
+    monkeypatch.setattr(sweep_module.planning, "SHIP_BYTES", 1)  # the first run's scenario only: its batch rebuilds all
     sweep, base, source = load_sweep(path)
     routes = sweep_module.route(sweep, base, source, plan(sweep, base, source))
     assert [bool(r.scenario) for r in routes] == [True, False, False, False]
@@ -372,8 +372,7 @@ def test_report_run_reproduces_its_row(tmp_path):
     """--report-run rebuilds a run from the plan: its re-simulation has the row's metrics exactly."""
     import csv
 
-    from vsform.core.metrics import formation_index
-    from vsform.result import load_result
+    from vsform.result import formation_index, load_result
     from vsform.sweep import report_runs, run_sweep
 
     base = Path(__file__).resolve().parents[1] / "scenarios" / "experiment-coupled.yaml"

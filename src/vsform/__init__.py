@@ -18,9 +18,9 @@ from vsform import legacy
 from vsform.config.load import load_scenario, scenario_from_dict
 from vsform.config.scenario import Scenario
 from vsform.core.conditions import CheckReport
-from vsform.core.metrics import decay_rate, formation_index, time_below, tracking_error_norm
+from vsform.core.metrics import decay_rate, time_below
 from vsform.errors import ScenarioError, SimulationError, VsformError
-from vsform.result import Result, load_result
+from vsform.result import Result, formation_index, load_result, tracking_error_norm
 from vsform.sim.check import check
 from vsform.sim.integrate import SolverOptions
 from vsform.sim.run import simulate

@@ -1,4 +1,6 @@
-"""Result of a run: time-first arrays (never squeezed) and the resolved scenario; save/load; CSV."""
+"""Result of a run: time-first arrays (never squeezed) and the resolved scenario; save/load; CSV; the
+metrics of :mod:`vsform.core.metrics` applied to a result (:func:`formation_index`, :func:`tracking_error_norm`,
+:func:`first_perturbation`)."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from vsform.core.metrics import formation_index_of, position_error_norm
 from vsform.errors import ScenarioError
 
 
@@ -61,7 +64,7 @@ class Result:
 
     def to_xarray(self) -> Any:
         """An ``xarray.Dataset`` with dims (time, robot, component)."""
-        import xarray as xr
+        import xarray as xr  # heavy (pandas); on purpose here: only saving and loading need it
 
         coords = {"time": self.t, "robot": np.arange(1, self.n_robots + 1)}
         data = {
@@ -129,8 +132,6 @@ class Result:
 
     def write_csv(self, directory: str | Path) -> None:
         """Write ``trajectory.csv`` and ``index.csv`` (t, I of Eq. (43)) into ``directory``."""
-        from vsform.core.metrics import formation_index
-
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         cols, table = self.trajectory_table()
@@ -138,9 +139,27 @@ class Result:
         write_table(directory / "index.csv", ["t", "I"], np.column_stack([self.t, formation_index(self)]))
 
 
+def formation_index(result: Result) -> np.ndarray:
+    """Formation geometry maintenance index, Eq. (43), of a run: (n_t,) [m^2]
+    (:func:`vsform.core.metrics.formation_index_of` of its positions and places)."""
+    return formation_index_of(result.pose[..., :2], result.place)
+
+
+def tracking_error_norm(result: Result) -> np.ndarray:
+    """Per-robot position error ||(xe, ye)|| of Eq. (14) of a run: (n_t, N) [m] (equal to ||r_d - r||)."""
+    return position_error_norm(result.error)
+
+
+def first_perturbation(result: Result) -> tuple[float, int]:
+    """(time [s], 0-based robot) of the first perturbation of the run's scenario (robot by number or name)."""
+    p = result.scenario["perturbations"][0]
+    robot = p["robot"]
+    return float(p["time"]), (robot - 1 if isinstance(robot, int) else list(result.names).index(robot))
+
+
 def load_result(path: str | Path) -> Result:
     """Read a result written by :meth:`Result.save`."""
-    import xarray as xr
+    import xarray as xr  # heavy (pandas); on purpose here: only saving and loading need it
 
     path = Path(path)
     if not path.exists():

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import itertools
 import json
 import math
 import os
@@ -29,8 +28,11 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from vsform.core.metrics import decay, peak, segment_bounds
 from vsform.errors import ScenarioError, SimulationError, VsformError
-from vsform.result import umask
+from vsform.result import formation_index, tracking_error_norm, umask
+from vsform.sweep import describe_plan, report_runs, run_sweep
+from vsform.views.report import report_directory, write_report, write_sweep_report
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Distributed formation control of unicycle robots "
                   "(Sadowska et al., Int. J. Control 84(11), 2011).")
@@ -130,8 +132,6 @@ def paper(
         run = run_paper(out, simulate_case=progress_runner("simulating"))
         found = run.findings
         if html_report:
-            from vsform.views.report import write_report
-
             for case, r in run.results.items():
                 write_report(r, out / case)
         table = Table(title=f"Findings of Sadowska et al. (2011), measured ({time.perf_counter() - t0:.1f} s)")
@@ -161,8 +161,6 @@ def report(
     """Write DIR/report.html: a self-contained interactive report of a saved run (no network needed)."""
 
     def body() -> int:
-        from vsform.views.report import report_directory
-
         path = report_directory(directory)
         out_console.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
         return 0
@@ -316,54 +314,30 @@ def _write_summary_and_views(tmp: Path, result: Any, report: Any, summary: dict[
 
         standard_figures(result, tmp / "figures")
     if html_report:
-        from vsform.views.report import write_report
-
         write_report(result, tmp, report)
 
 
 def _decay(t: Any, s: Any, t0: float, t1: float) -> dict[str, Any]:
-    """Peak of a decaying signal on [t0, t1], its value at t1, an exponential-rate estimate from the
-    peak on and the time to fall below 1 % of it.
-
-    The rate is fitted to the upper envelope (the running maximum from the end of the window), where it
-    lies between 1e-10 and 0.5 of the peak: a signal that rises again later in the window lowers the
-    rate instead of flipping its sign."""
-    import numpy as np
-
-    from vsform.core.metrics import decay_rate, time_below
-
-    m = (t >= t0) & (t <= t1)
-    ts, ss = t[m], s[m]
-    if ts.size == 0:
+    """:func:`vsform.core.metrics.decay` of a signal on [t0, t1] under the keys of ``summary.json``."""
+    d = decay(t, s, t0, t1)
+    if d is None:
         return {"from_s": t0, "to_s": t1}
-    k = int(np.argmax(ss))
-    peak_v = float(ss[k])
-    tail_t = ts[k:]
-    tail_s = np.maximum.accumulate(ss[k:][::-1])[::-1]  # the envelope: non-increasing
-    ok = (tail_s <= 0.5 * peak_v) & (tail_s >= 1e-10 * peak_v) & (tail_s > 0)
-    rate = decay_rate(tail_t[ok], tail_s[ok], (float(tail_t[ok][0]), float(tail_t[ok][-1]))) if ok.sum() >= 5 \
-        else float("nan")
-    return {"from_s": float(ts[0]), "to_s": float(ts[-1]), "peak": peak_v, "peak_time_s": float(ts[k]),
-            "end": float(ss[-1]), "decay_rate_per_s": rate,
-            "time_to_1pct_of_peak_s": time_below(ts, ss, 0.01, float(ts[0]), float(ts[-1]))}
+    return {"from_s": d.start, "to_s": d.end, "peak": d.peak, "peak_time_s": d.peak_time, "end": d.final,
+            "decay_rate_per_s": d.rate, "time_to_1pct_of_peak_s": d.time_to_fraction}
 
 
 def run_summary(result: Any, report: Any, source: str, overrides: list[str], wall_s: float) -> dict[str, Any]:
     """The metrics of a run (index (43), per-robot errors (14), decay estimates) and its check report."""
-    import numpy as np
-
-    from vsform.core.metrics import formation_index, tracking_error_norm
-
     t = result.t
     index = formation_index(result)
     pos = tracking_error_norm(result)
     cuts = sorted({float(p["time"]) for p in result.scenario.get("perturbations", []) if 0 < p["time"] < t[-1]})
-    bounds = [float(t[0]), *cuts, float(t[-1])]
-    segments = [_decay(t, index, a, b - (1e-9 if b != bounds[-1] else 0.0)) for a, b in itertools.pairwise(bounds)]
-    k_peak = int(np.argmax(index))
+    windows = segment_bounds(t, cuts)  # the last one: from the last perturbation to the end
+    segments = [_decay(t, index, a, b) for a, b in windows]
+    t_peak, i_peak = peak(t, index, float(t[0]))
     robots = []
     for i, name in enumerate(result.names):
-        last = _decay(t, pos[:, i], bounds[-2], bounds[-1])
+        last = _decay(t, pos[:, i], *windows[-1])
         robots.append({
             "robot": i + 1, "name": name,
             "final_position_error_m": float(pos[-1, i]),
@@ -374,8 +348,8 @@ def run_summary(result: Any, report: Any, source: str, overrides: list[str], wal
     return _finite({
         "scenario": result.scenario.get("name"), "source": source, "overrides": overrides,
         "law": result.law, "n_robots": result.n_robots, "duration_s": float(t[-1]), "n_samples": int(t.size),
-        "formation_index": {"initial": float(index[0]), "peak": float(index[k_peak]),
-                            "peak_time_s": float(t[k_peak]), "final": float(index[-1]),
+        "formation_index": {"initial": float(index[0]), "peak": i_peak,
+                            "peak_time_s": t_peak, "final": float(index[-1]),
                             "segments": segments},
         "robots": robots,
         "check": report.to_dict(),
@@ -606,8 +580,6 @@ def sweep_command(
             TimeRemainingColumn,
         )
 
-        from vsform.sweep import describe_plan, run_sweep
-
         if dry_run:
             out_console.print(describe_plan(spec), highlight=False, soft_wrap=True)
             return 0
@@ -625,13 +597,9 @@ def sweep_command(
         out_console.print(f"{res.total} runs: {res.ran} run now, {res.skipped} done before, {res.diverged} diverged; "
                           f"table {tables}", highlight=False, soft_wrap=True)
         if html_report:
-            from vsform.views.report import write_sweep_report
-
             page = write_sweep_report(res.table_csv, target / "sweep-report.html", title=f"sweep {spec.name}")
             out_console.print(f"wrote {page}", highlight=False, soft_wrap=True)
         if report_run:
-            from vsform.sweep import report_runs
-
             for page in report_runs(spec, target, report_run):
                 out_console.print(f"wrote {page}", highlight=False, soft_wrap=True)
         return 0

@@ -32,8 +32,8 @@ from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
 from vsform.config.profiles import EPUCK
 from vsform.config.scenario import Scenario
-from vsform.core.metrics import first_perturbation, formation_index, time_below, tracking_error_norm
-from vsform.result import Result, atomic_path
+from vsform.core.metrics import integral, peak, time_below, window_mean
+from vsform.result import Result, atomic_path, first_perturbation, formation_index, tracking_error_norm
 from vsform.sim.run import simulate
 from vsform.studies.cases import section5
 from vsform.studies.findings import decay_finding, larger_finding, peak_window
@@ -112,34 +112,28 @@ def mujoco_available() -> bool:
 
 
 # ---------------------------------------------------------------------------------------------- metrics
-def _mean(t: np.ndarray, s: np.ndarray, a: float, b: float) -> float:
-    m = (t >= a) & (t < b)
-    return float(np.mean(s[m])) if m.any() else float("nan")
-
-
 def case_metrics(r: Result, ideal: Result) -> dict[str, Any]:
     """The table row of one run: index (43) before/after the perturbation, recovery, distance from
     ``ideal`` (the ideal run with the same graph), link and wheel statistics."""
     t_p, moved = first_perturbation(r)
     t_end = float(r.t[-1])
     index = formation_index(r)
-    after = r.t >= t_p
-    k_peak = int(np.argmax(np.where(after, index, -np.inf)))
+    t_peak, i_peak = peak(r.t, index, t_p)
     err = tracking_error_norm(r)
     others = [i for i in range(r.n_robots) if i != moved]
     dist = np.linalg.norm(r.pose[..., :2] - ideal.pose[..., :2], axis=-1)
     info = r.info or {}
     row: dict[str, Any] = {
-        "I_before": _mean(r.t, index, t_p - 5.0, t_p),
-        "I_peak": float(index[k_peak]),
-        "t_peak_after_perturbation_s": float(r.t[k_peak] - t_p),
+        "I_before": window_mean(r.t, index, t_p - 5.0, t_p),
+        "I_peak": i_peak,
+        "t_peak_after_perturbation_s": t_peak - t_p,
         "time_to_5pct_s": time_below(r.t, index, 0.05, t_p),
         "time_to_1pct_s": time_below(r.t, index, 0.01, t_p),
-        "I_final": _mean(r.t, index, t_end - 5.0, t_end + 1e-9),
-        "integral_I_before": float(np.trapezoid(index[r.t < t_p], r.t[r.t < t_p])),
-        "integral_I_after": float(np.trapezoid(index[after], r.t[after])),
-        "neighbours_max_error_after_m": float(err[after][:, others].max()),
-        "neighbours_error_before_m": float(np.mean(err[(r.t >= t_p - 5.0) & (r.t < t_p)][:, others])),
+        "I_final": window_mean(r.t, index, t_end - 5.0, t_end + 1e-9),
+        "integral_I_before": integral(r.t, index, -np.inf, t_p, include_until=False),
+        "integral_I_after": integral(r.t, index, t_p),
+        "neighbours_max_error_after_m": peak(r.t, err[:, others].max(axis=1), t_p)[1],
+        "neighbours_error_before_m": window_mean(r.t, err, t_p - 5.0, t_p, columns=others),
         "rms_distance_from_ideal_m": float(np.sqrt(np.mean(dist**2))),
         "max_distance_from_ideal_m": float(dist.max()),
     }
@@ -447,7 +441,7 @@ def mismatch_study(
             rows[key] = {
                 "rho": rho,
                 "max_tracking_error_m": float(tracking_error_norm(r).max()),
-                "mean_I_last_10s": _mean(r.t, index, r.t[-1] - 10.0, r.t[-1] + 1e-9),
+                "mean_I_last_10s": window_mean(r.t, index, r.t[-1] - 10.0, r.t[-1] + 1e-9),
                 "max_abs_ve": float(np.abs(ve[..., 0]).max()),
                 "max_abs_omegae": float(np.abs(ve[..., 1]).max()),
             }

@@ -8,15 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from vsform.core.metrics import (
-    decay_rate,
-    first_perturbation,
-    formation_index,
-    peak,
-    time_below,
-    tracking_error_norm,
-)
-from vsform.result import Result
+from vsform.core.metrics import decay_rate, peak, time_below
+from vsform.result import Result, first_perturbation, formation_index, tracking_error_norm
 
 
 @dataclass(frozen=True)

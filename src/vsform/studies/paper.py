@@ -16,10 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from vsform.config.scenario import Scenario
-from vsform.core.metrics import (
-    first_perturbation,
-)
-from vsform.result import Result, atomic_path
+from vsform.result import Result, atomic_path, first_perturbation
 from vsform.sim.run import simulate
 from vsform.studies.cases import CASES, scenario, scenario_dir, section4, section5
 from vsform.studies.experiment import run_experiment

@@ -14,46 +14,28 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
 
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.patches import Polygon
+from numpy.lib.stride_tricks import sliding_window_view
 
 from vsform.errors import ScenarioError
-from vsform.core.metrics import formation_index
-from vsform.result import Result, atomic_path
+from vsform.result import Result, atomic_path, formation_index
+from vsform.views.frames import even_frames, outline_ring
+from vsform.views.plot import _color
 
 FORMATS = ("mp4", "gif")
 
 Format = Literal["mp4", "gif"]
 
 
-def frame_indices(n_t: int, max_frames: int) -> np.ndarray:
-    """Indices of the output samples drawn: evenly spread, first and last included, at most ``max_frames``."""
-    if n_t <= 0:
-        return np.zeros(0, dtype=int)
-    n = max(1, min(n_t, int(max_frames)))
-    return np.unique(np.round(np.linspace(0, n_t - 1, n)).astype(int))
-
-
-def structure_outline(points: np.ndarray) -> np.ndarray:
-    """Closed outline of the virtual structure through the desired positions ``points`` (N, 2).
-
-    The convex hull when the places span an area; otherwise (two robots, or all on a line) the
-    segment through them. Returns (M, 2) with the first point repeated at the end.
-    """
-    pts = np.asarray(points, dtype=float)
-    if len(pts) < 3:
-        return np.vstack([pts, pts[:1]])
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        hull = ConvexHull(pts)
-        ring = pts[hull.vertices]
-    except (QhullError, ValueError):
-        centre = pts.mean(axis=0)
-        d = pts - centre
-        axis = np.linalg.svd(d, full_matrices=False)[2][0]
-        s = d @ axis
-        ring = pts[[int(np.argmin(s)), int(np.argmax(s))]]
-    return np.vstack([ring, ring[:1]])
+# The old names of this module, kept for one release: the frame selection and the structure's outline
+# are those of vsform.views.frames (the report's too).
+frame_indices = even_frames
+structure_outline = outline_ring
 
 
 def _view_half_width(result: Result, idx: np.ndarray) -> np.ndarray:
@@ -67,8 +49,6 @@ def _view_half_width(result: Result, idx: np.ndarray) -> np.ndarray:
     need = np.maximum(need, floor)
     w = max(1, len(idx) // 10)
     padded = np.concatenate([need, np.full(w, need[-1])])
-    from numpy.lib.stride_tricks import sliding_window_view
-
     return sliding_window_view(padded, w + 1).max(axis=1)[: len(idx)]
 
 
@@ -83,14 +63,6 @@ class _Frames:
     """The figure of an animation and a generator of its frames as (H, W, 3) uint8 arrays."""
 
     def __init__(self, result: Result, idx: np.ndarray, dpi: int, trail: float) -> None:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        from matplotlib.patches import Polygon
-
-        from vsform.views.plot import _color
-
         self.result = result
         self.idx = idx
         self.trail = trail
@@ -152,7 +124,7 @@ class _Frames:
             self.ax.set_xlim(c[0] - 1.15 * hw, c[0] + 1.15 * hw)
             self.ax.set_ylim(c[1] - hw, c[1] + hw)
             size = self.marker * hw
-            self.structure.set_xy(structure_outline(r.desired[k, :, :2]))
+            self.structure.set_xy(outline_ring(r.desired[k, :, :2]))
             self.places.set_offsets(r.desired[k, :, :2])
             k0 = int(np.searchsorted(t, t[k] - self.trail))
             for i in range(r.n_robots):
@@ -168,8 +140,6 @@ class _Frames:
             yield np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
     def close(self) -> None:
-        import matplotlib.pyplot as plt
-
         plt.close(self.fig)
 
 
@@ -220,7 +190,7 @@ def animate(
         raise ScenarioError(f"animate: fps, frames and dpi must be > 0; got {fps}, {max_frames}, {dpi}")
     if result.n_t == 0:
         raise ScenarioError("animate: the result has no samples")
-    idx = frame_indices(result.n_t, max_frames)
+    idx = even_frames(result.n_t, max_frames)
     span = float(result.t[-1] - result.t[0])
     frames = _Frames(result, idx, dpi, trail if trail is not None else max(span / 10.0, 1e-9))
     try:
@@ -235,7 +205,7 @@ def animate(
 
 def _write_mp4(frames: _Frames, path: Path, fps: int) -> None:
     try:
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # optional extra [anim]: only MP4 needs it
     except ImportError:  # pragma: no cover - the extra is part of [test]
         raise ScenarioError('animate: MP4 needs imageio-ffmpeg: pip install "vsform[anim]"') from None
     with atomic_path(path, suffix=".part.mp4") as tmp:  # the suffix tells the encoder the format
@@ -252,7 +222,7 @@ def _write_mp4(frames: _Frames, path: Path, fps: int) -> None:
 
 def _write_gif(frames: _Frames, path: Path, fps: int) -> None:
     try:
-        from PIL import Image
+        from PIL import Image  # optional extra [anim]: only GIF needs it
     except ImportError:  # pragma: no cover
         raise ScenarioError('animate: GIF needs Pillow: pip install "vsform[anim]"') from None
     # one byte per pixel as soon as drawn: a GIF is palette-based anyway, and memory stays small

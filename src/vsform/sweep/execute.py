@@ -1,0 +1,302 @@
+"""Running a sweep: the units of work (:class:`BatchTask`) run in a worker (:func:`run_batch`), in this
+process, a local process pool or on Dask, and :func:`run_sweep`, which plans, resumes from the store,
+runs what is left and writes the table; :func:`report_runs` simulates named runs again with their reports.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vsform.config.load import scenario_from_dict
+from vsform.config.scenario import Scenario
+from vsform.core.tracking import tracking_error
+from vsform.engine import EngineOptions, Ensemble, run_ensemble
+from vsform.errors import ScenarioError, SimulationError
+from vsform.sim.run import simulate
+from vsform.sweep.planning import Route, RunSpec, batches, plan, route, scenario_of
+from vsform.sweep.spec import EngineSpec, MetricOptions, load_sweep
+from vsform.sweep.store import prepare, read_records, write_record
+from vsform.sweep.table import METRICS, Recorded, run_metrics, table_columns, table_rows, write_tables
+from vsform.views.report import write_report
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """What a worker needs to run one :class:`~vsform.sweep.planning.RunSpec` (picklable, self-contained)."""
+
+    spec: RunSpec
+    base: dict[str, Any]
+    source: str
+    metrics: MetricOptions
+
+
+@dataclass(frozen=True)
+class BatchTask:
+    """A unit of work: runs of one structure for the fixed-step engine (``engine`` set, advanced together
+    as one :class:`vsform.engine.Ensemble`), or one run for :func:`vsform.sim.run.simulate` (``engine``
+    None). Picklable and self-contained, like :class:`RunTask`."""
+
+    specs: tuple[RunSpec, ...]
+    base: dict[str, Any]
+    source: str
+    metrics: MetricOptions
+    engine: EngineOptions | None = None
+    scenarios: tuple[Scenario, ...] = ()  # validated by the planner; empty: built from the overrides
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    """What :func:`run_sweep` did."""
+
+    directory: Path
+    total: int
+    ran: int
+    skipped: int
+    diverged: int
+    table_csv: Path
+    table_parquet: Path | None
+    rows: list[dict[str, Any]] = field(default_factory=list)
+
+
+def engine_options(engine: EngineSpec) -> EngineOptions:
+    """The :class:`vsform.engine.EngineOptions` of a sweep's fixed-step runs (``engine.step`` given)."""
+    if engine.step is None:
+        raise ValueError("engine_options: the sweep has no engine.step")
+    return EngineOptions(step=float(engine.step), law_evaluation=engine.law_evaluation, backend=engine.backend)
+
+
+def run_one(task: RunTask) -> dict[str, Any]:
+    """Run one planned run (in a worker): simulate, measure, return its record (plain data)."""
+    spec = task.spec
+    t0 = time.perf_counter()
+    sc = scenario_from_dict(task.base, task.source, spec.overrides)
+    status, error = "ok", None
+    try:
+        result = simulate(sc)
+        metrics = run_metrics(result, task.metrics)
+        info = {k: v for k, v in result.info.items() if k in ("network", "loop", "baseline", "commands_lost")}
+    except SimulationError as exc:
+        status, error = "diverged", str(exc)
+        metrics = dict.fromkeys(METRICS, float("nan"))
+        info = {}
+    return _record(spec, status, error, metrics, info, time.perf_counter() - t0, "adaptive")
+
+
+def _record(spec: RunSpec, status: str, error: str | None, metrics: dict[str, float], info: dict[str, Any],
+            wall: float, engine: str) -> dict[str, Any]:
+    return {
+        "run": spec.index, "run_id": spec.run_id, "case": spec.case, "values": [list(v) for v in spec.values],
+        "repeat": spec.repeat, "seed": spec.seed, "overrides": list(spec.overrides), "status": status,
+        "error": error, "metrics": metrics, "info": info, "wall_s": wall, "engine": engine,
+    }
+
+
+def ensemble_recorded(scenarios: Sequence[Scenario], options: EngineOptions) -> list[Recorded]:
+    """Run scenarios of one structure as one ensemble of the fixed-step engine and record what the
+    metrics need (:class:`~vsform.sweep.table.Recorded`), member by member.
+
+    Raises
+    ------
+    SimulationError
+        If a member diverges or a desired speed vanishes.
+    ScenarioError
+        If a scenario uses a key the engine does not implement, or the structures differ.
+    """
+    ens = Ensemble.from_scenarios(scenarios)
+    out = run_ensemble(ens, options)
+    assert ens.systems is not None  # from_scenarios builds them (the field is optional for other ensembles)
+    desired: dict[int, Any] = {}  # by formation object: members built on one share it
+    recorded = []
+    info = {"engine": {**out.info, "batch": len(scenarios)}}
+    for b, (system, sc) in enumerate(zip(ens.systems, scenarios, strict=True)):
+        f = system.formation
+        d = desired.get(id(f))
+        if d is None:
+            d = desired[id(f)] = f.desired(out.t)
+        states = out.member(b)
+        recorded.append(Recorded(out.t, states[..., :3].copy(), np.ascontiguousarray(d.place),
+                                 tracking_error(states[..., :3], d.x, d.y, d.theta), sc.to_dict(), info))
+    return recorded
+
+
+def run_batch(task: BatchTask) -> list[dict[str, Any]]:
+    """Run one unit of work (in a worker) and return its runs' records, in the order of ``task.specs``.
+
+    Fixed-step runs are advanced together as one ensemble (:func:`ensemble_recorded`) and measured by
+    :func:`~vsform.sweep.table.run_metrics`; the rows are those of :func:`vsform.engine.run` and
+    ``run_metrics`` one by one (the members of an ensemble do not interact; tested). If a member diverges,
+    every member is run again alone, so that the others keep their rows and the diverged one is named.
+    ``wall_s`` is the batch's wall time shared equally among its runs.
+    """
+    if task.engine is None:
+        return [run_one(RunTask(spec, task.base, task.source, task.metrics)) for spec in task.specs]
+    t0 = time.perf_counter()
+    scenarios = (list(task.scenarios) if task.scenarios
+                 else [scenario_from_dict(task.base, task.source, spec.overrides) for spec in task.specs])
+    try:
+        recorded = ensemble_recorded(scenarios, task.engine)
+    except SimulationError:
+        recorded = None
+    if recorded is not None:
+        wall = (time.perf_counter() - t0) / len(scenarios)
+        return [_record(spec, "ok", None, run_metrics(rec, task.metrics), rec.info, wall, "fixed")
+                for spec, rec in zip(task.specs, recorded, strict=True)]
+    records = []
+    for spec, sc in zip(task.specs, scenarios, strict=True):
+        t1 = time.perf_counter()
+        try:
+            (one,) = ensemble_recorded([sc], task.engine)
+            status, error, metrics, info = "ok", None, run_metrics(one, task.metrics), one.info
+        except SimulationError as exc:
+            status, error, metrics, info = "diverged", str(exc), dict.fromkeys(METRICS, float("nan")), {}
+        records.append(_record(spec, status, error, metrics, info, time.perf_counter() - t1, "fixed"))
+    return records
+
+
+def _serial(tasks: Sequence[BatchTask]) -> Iterator[list[dict[str, Any]]]:
+    for task in tasks:
+        yield run_batch(task)
+
+
+def _pool(tasks: Sequence[BatchTask], workers: int) -> Iterator[list[dict[str, Any]]]:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+        futures = [ex.submit(run_batch, t) for t in tasks]
+        try:
+            for f in as_completed(futures):
+                yield f.result()
+        finally:
+            for f in futures:
+                f.cancel()
+
+
+def _dask(tasks: Sequence[BatchTask], address: str, workers: int | None) -> Iterator[list[dict[str, Any]]]:
+    try:  # optional extra [cluster]: only a sweep sent to Dask needs it
+        from distributed import Client, LocalCluster
+        from distributed import as_completed as dask_completed
+    except ImportError:
+        raise ScenarioError("--dask needs dask.distributed: pip install 'vsform[cluster]'") from None
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(host="127.0.0.1", n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, dashboard_address=None)
+        address = cluster.scheduler_address
+    try:
+        with Client(address) as client:
+            futures = [client.submit(run_batch, t, pure=False) for t in tasks]
+            try:
+                for f in dask_completed(futures):
+                    yield f.result()
+            finally:
+                client.cancel(futures)
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(
+    path: str | Path,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    dask: str | None = None,
+    force: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> SweepOutcome:
+    """Run (or resume) a sweep; write its run files and tables under ``out``.
+
+    Parameters
+    ----------
+    path : the sweep file
+    out : the output directory (created; a restart into it resumes)
+    workers : processes of the local pool (default: the CPU count); 1 runs in this process. Also the
+        least number of batches each structure's fixed-step runs are cut into (with Dask too)
+    dask : a dask.distributed scheduler address, or ``"local"`` for a LocalCluster on 127.0.0.1
+    force : discard the runs of a different sweep found in ``out``
+    progress : called as ``progress(done, total)`` after each run (after each batch of the fixed-step engine)
+
+    Runs go to the simulator the sweep's ``engine`` key names (:class:`~vsform.sweep.spec.EngineSpec`);
+    fixed-step runs of one structure go in batches (:func:`~vsform.sweep.planning.batches`, at least one per
+    worker), whose records are written as each batch ends.
+
+    Raises
+    ------
+    ScenarioError
+        If the sweep file, its base scenario or an override is invalid, or ``out`` holds another sweep.
+    """
+    sweep, base, source = load_sweep(path)
+    fixed = sweep.engine.fixed
+    specs = plan(sweep, base, source, validate=not fixed, path=path)
+    routes = route(sweep, base, source, specs, path=path) if fixed else [Route()] * len(specs)
+    directory = Path(out)
+    prepare(directory, sweep, base, force)
+    done = read_records(directory, specs)
+    todo = [(s, r) for s, r in zip(specs, routes, strict=True) if s.run_id not in done]
+    n_workers = workers or os.cpu_count() or 1
+    units = batches([s for s, _ in todo], [r for _, r in todo], sweep.engine, n_workers)
+    options = engine_options(sweep.engine) if fixed else None
+    tasks = [BatchTask(unit, base, source, sweep.metrics, None) if rs[0].structure is None
+             else BatchTask(unit, base, source, sweep.metrics, options,
+                            tuple(r.scenario for r in rs if r.scenario is not None)
+                            if all(r.scenario is not None for r in rs) else ())
+             for unit, rs in units]
+    columns = table_columns(specs, engine=fixed)
+    records = dict(done)
+    if progress is not None:
+        progress(len(done), len(specs))
+    parquet: Path | None = None
+    try:
+        if not tasks:
+            stream: Iterator[list[dict[str, Any]]] = iter(())
+        elif dask is not None:
+            stream = _dask(tasks, dask, workers)
+        elif n_workers <= 1 or len(tasks) == 1:
+            stream = _serial(tasks)
+        else:
+            stream = _pool(tasks, min(n_workers, len(tasks)))
+        for recs in stream:
+            for rec in recs:
+                write_record(directory, rec)  # the moment its batch ends: an interruption loses nothing done
+                records[rec["run_id"]] = rec
+            if progress is not None:
+                progress(len(records), len(specs))
+    finally:
+        rows = table_rows(list(records.values()), columns)
+        parquet = write_tables(directory, rows, columns)
+    return SweepOutcome(directory, len(specs), len(records) - len(done), len(done),
+                        sum(r["status"] != "ok" for r in records.values()), directory / "table.csv", parquet, rows)
+
+
+def report_runs(path: str | Path, out: str | Path, run_ids: Sequence[str]) -> list[Path]:
+    """Simulate named runs of a sweep again and write ``out/reports/<run_id>/{result.nc, report.html}``.
+
+    The runs are rebuilt from the sweep file exactly as planned (same overrides and derived seed) and
+    simulated with :func:`vsform.sim.run.simulate`; for a sweep whose runs went to the fixed-step engine
+    the re-run differs from the table's row by the integration error only.
+
+    Raises
+    ------
+    ScenarioError
+        If a run id is not in the sweep's plan (the message lists a few that are).
+    """
+    sweep, base, source = load_sweep(path)
+    specs = {s.run_id: s for s in plan(sweep, base, source, path=path)}
+    missing = [r for r in run_ids if r not in specs]
+    if missing:
+        known = ", ".join(list(specs)[:5])
+        raise ScenarioError(f"--report-run: no run {missing[0]!r} in {path}; run ids look like {known}, ...")
+    written = []
+    for rid in run_ids:
+        result = simulate(scenario_of(specs[rid], base, source))
+        directory = Path(out) / "reports" / rid
+        result.save(directory / "result.nc")
+        written.append(write_report(result, directory))
+    return written

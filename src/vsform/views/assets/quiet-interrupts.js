@@ -1,0 +1,3 @@
+window.addEventListener('unhandledrejection', function (ev) {
+  if (ev.reason === undefined) { ev.preventDefault(); }
+});

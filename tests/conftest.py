@@ -9,8 +9,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import numpy as np
 import pytest
 
-from vsform.config.scenario import Scenario
 from vsform.config.load import scenario_from_dict
+from vsform.config.scenario import Scenario
 
 
 def triangle_dict(law: str = "kinematic", duration: float = 20.0, coupled: bool = True, **extra) -> dict:

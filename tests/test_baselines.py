@@ -6,13 +6,17 @@ import numpy as np
 import pytest
 from conftest import triangle_dict
 
-from vsform.sim.baselines import LeaderFollowerLoop, LeaderFollowerOverNetwork, desired_separation_bearing, separation_bearing
+from vsform.build import build_system
+from vsform.config.load import scenario_from_dict
 from vsform.config.resolve import leader_of, levels_of
 from vsform.errors import ScenarioError
-from vsform.config.load import scenario_from_dict
+from vsform.sim.baselines import (
+    LeaderFollowerLoop,
+    LeaderFollowerOverNetwork,
+    desired_separation_bearing,
+    separation_bearing,
+)
 from vsform.sim.run import simulate
-from vsform.core.closed_loop import System
-from vsform.build import build_system
 
 LF = {"offset": 0.3, "k_l": 1.7, "k_psi": 1.1}
 

@@ -19,12 +19,11 @@ from typer.testing import CliRunner
 
 from vsform import cli
 from vsform.cli import app
-from vsform.sim.check import check
-from vsform.errors import ScenarioError
-from vsform.result import formation_index
-from vsform.result import load_result
-from vsform.config.starter import STARTER_YAML
 from vsform.config.load import load_scenario
+from vsform.config.starter import STARTER_YAML
+from vsform.errors import ScenarioError
+from vsform.result import formation_index, load_result
+from vsform.sim.check import check
 
 ROOT = Path(__file__).resolve().parents[1]
 MALFORMED = sorted((ROOT / "tests" / "malformed").iterdir())
@@ -222,7 +221,7 @@ def test_interrupted_run_leaves_old_output_untouched(tmp_path, small, monkeypatc
     def interrupted(sc, *, options=None, progress=None):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(_sys.modules["vsform.sim.integrate"], "simulate", interrupted)
+    monkeypatch.setattr(_sys.modules["vsform.cli"], "simulate", interrupted)
     res = invoke("run", small, "--out", out, "--force")
     assert res.exit_code == 130 and "interrupted" in res.output
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
@@ -230,12 +229,11 @@ def test_interrupted_run_leaves_old_output_untouched(tmp_path, small, monkeypatc
 
 
 def test_failure_while_writing_leaves_nothing(tmp_path, small, monkeypatch):
-    import vsform.views.plot
 
     def broken(*args, **kwargs):
         raise ScenarioError("figures: broken on purpose")
 
-    monkeypatch.setattr(vsform.views.plot, "standard_figures", broken)
+    monkeypatch.setattr(cli, "standard_figures", broken)
     res = invoke("run", small, "--out", tmp_path / "o")
     assert res.exit_code == 2 and "broken on purpose" in res.output
     assert not (tmp_path / "o").exists() and leftovers(tmp_path) == []

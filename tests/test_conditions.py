@@ -3,9 +3,9 @@ import pytest
 from conftest import triangle, triangle_dict
 
 from vsform import paper
-from vsform.sim.check import check
-from vsform.core.conditions import persistence_of_excitation
 from vsform.config.load import scenario_from_dict
+from vsform.core.conditions import persistence_of_excitation
+from vsform.sim.check import check
 
 
 def test_paper_cases_satisfy_theorems():

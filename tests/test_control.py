@@ -7,10 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from vsform.core.law import coupled_sum_local, coupled_sums, formation_law, kinematic_inputs
-from vsform.core.closed_loop import System
-from vsform.core.tracking import tracking_error_rate
 from vsform.build import build_system
+from vsform.core.law import coupled_sum_local, coupled_sums, formation_law, kinematic_inputs
+from vsform.core.tracking import tracking_error_rate
 
 
 def random_state(system, rng, t):
@@ -66,8 +65,8 @@ def test_law_16_term_by_term(rng):
 @settings(max_examples=25, deadline=None)
 @given(st.integers(min_value=2, max_value=9), st.integers(0, 2**31 - 1))
 def test_local_sums_equal_matrix_sums(n, seed):
-    from vsform.core.law import GainMatrices, TrackingGains
     from vsform.core.graph import Graph
+    from vsform.core.law import GainMatrices, TrackingGains
 
     r = np.random.default_rng(seed)
     edges = [(i, j) for i in range(n) for j in range(i + 1, n) if r.random() < 0.5]

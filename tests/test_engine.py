@@ -17,6 +17,10 @@ import sympy as sp
 from conftest import triangle, triangle_dict
 
 from vsform import paper
+from vsform.build import build_system
+from vsform.config.load import load_scenario, scenario_from_dict
+from vsform.core.closed_loop import System
+from vsform.core.reference import UnicycleReference
 from vsform.engine import (
     HAVE_NUMBA,
     EngineOptions,
@@ -33,12 +37,8 @@ from vsform.engine.adaptive import FusedClosedLoop
 from vsform.engine.program import compile_program, run_program
 from vsform.errors import ScenarioError, SimulationError
 from vsform.expr import T
-from vsform.core.reference import UnicycleReference
-from vsform.config.load import load_scenario, scenario_from_dict
 from vsform.sim.integrate import SolverOptions
 from vsform.sim.run import simulate
-from vsform.core.closed_loop import System
-from vsform.build import build_system
 
 needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="the compiled path needs the extra [fast] (numba)")
 ROOT = Path(__file__).resolve().parents[1]

@@ -3,8 +3,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vsform.errors import ScenarioError
 from vsform.core.graph import Graph, topology_edges
+from vsform.errors import ScenarioError
 
 
 def test_gain_matrices_18_20():

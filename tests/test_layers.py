@@ -37,6 +37,8 @@ ALLOWED_INNER = {
     "sympy": "heavy: only when an expression is parsed",
     "playwright": "optional: browser tests only",
     "pandas": "heavy: only for to_dataframe",
+    "optuna": "optional extra [tune]",
+    "cma": "optional extra [tune]",
 }
 
 
@@ -108,10 +110,10 @@ def test_old_module_paths_still_resolve(module: str) -> None:
 
 
 def test_old_system_constructor_builds_the_same_system() -> None:
-    from vsform.build import build_system
     from vsform.system import System  # the old path
 
     import vsform
+    from vsform.build import build_system
 
     sc = vsform.paper.section4("dynamic", "connected")
     a, b = System.from_scenario(sc), build_system(sc)

@@ -1,8 +1,8 @@
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from vsform.core.unicycle import dynamic_unicycle, kinematic_unicycle, unicycle_closed_form
 from vsform.core.reference import UnicycleReference
+from vsform.core.unicycle import dynamic_unicycle, kinematic_unicycle, unicycle_closed_form
 
 
 def test_constant_inputs_give_circle_of_radius_v_over_omega():

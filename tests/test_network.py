@@ -6,16 +6,15 @@ import numpy as np
 import pytest
 from conftest import triangle_dict
 
+from vsform.build import build_system
+from vsform.config.load import scenario_from_dict
+from vsform.config.network import GilbertElliott
+from vsform.core.graph import both_directions
 from vsform.core.law import coupled_sum_local, kinematic_inputs
 from vsform.errors import ScenarioError
 from vsform.sim.network import CoupledOverNetwork, deliver, gilbert_elliott_states
-from vsform.config.network import GilbertElliott
-from vsform.core.graph import both_directions
-from vsform.sim.sampled import DesiredTable
-from vsform.config.load import scenario_from_dict
 from vsform.sim.run import simulate
-from vsform.core.closed_loop import System
-from vsform.build import build_system
+from vsform.sim.sampled import DesiredTable
 
 H = 0.05
 JUMP = [{"time": 1.0, "robot": 1, "displacement": [0.8, -0.5], "heading": 0.3}]

@@ -12,19 +12,16 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from vsform import paper
-from vsform.errors import ScenarioError
-from vsform.result import formation_index, tracking_error_norm
-from vsform.core.unicycle import dynamic_unicycle, unicycle_closed_form
-from vsform.config.profiles import EPUCK, RobotProfile, profile
-from vsform.sim.drive import WheelModel, body_force, body_velocity, quantise, saturate, wheel_speeds, wheel_torques
-from vsform.sim.sampled import DesiredTable
-from vsform.core.unicycle import advance_dynamic, advance_kinematic
-from vsform.result import load_result
+from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
+from vsform.config.profiles import EPUCK, RobotProfile, profile
+from vsform.core.unicycle import advance_dynamic, advance_kinematic, dynamic_unicycle, unicycle_closed_form
+from vsform.errors import ScenarioError
+from vsform.result import formation_index, load_result, tracking_error_norm
+from vsform.sim.drive import WheelModel, body_force, body_velocity, quantise, saturate, wheel_speeds, wheel_torques
 from vsform.sim.integrate import SolverOptions
 from vsform.sim.run import simulate
-from vsform.core.closed_loop import System
-from vsform.build import build_system
+from vsform.sim.sampled import DesiredTable
 
 LAB = {
     "sensing": {"position_std": 0.002, "heading_std": 0.02, "latency": 0.06, "drop": 0.05},

@@ -19,9 +19,12 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from vsform import paper
-from vsform.sim.check import check
+from vsform.build import build_system
+from vsform.config.load import scenario_from_dict
 from vsform.errors import ScenarioError
-from vsform.result import formation_index, tracking_error_norm
+from vsform.result import Result, formation_index, tracking_error_norm
+from vsform.sim.check import check
+from vsform.sim.run import simulate
 from vsform.views.report import (
     REPORT_NAME,
     UID_CURSOR,
@@ -43,11 +46,6 @@ from vsform.views.report import (
     write_report,
     write_sweep_report,
 )
-from vsform.result import Result
-from vsform.config.load import scenario_from_dict
-from vsform.sim.run import simulate
-from vsform.core.closed_loop import System
-from vsform.build import build_system
 
 CHROMIUM = "/usr/bin/chromium"
 # --disable-dev-shm-usage: containers often give /dev/shm 64 MB, too little for Chromium's compositor.

@@ -1,8 +1,7 @@
 import numpy as np
 from conftest import triangle
 
-from vsform.result import formation_index
-from vsform.result import load_result
+from vsform.result import formation_index, load_result
 from vsform.sim.run import simulate
 
 

@@ -21,17 +21,16 @@ import numpy as np
 import pytest
 from conftest import triangle
 
+from vsform.build import build_system
+from vsform.config.load import load_scenario, scenario_from_dict
+from vsform.core.metrics import formation_index_of, integral
 from vsform.errors import ScenarioError
-from vsform.core.metrics import formation_index, formation_index_of, integral
-from vsform.result import load_result
+from vsform.result import formation_index, load_result
 from vsform.runtime import messages as m
 from vsform.runtime.agent import RobotLaw
 from vsform.runtime.config import Faults
 from vsform.runtime.launch import LaunchOptions, check_launchable, launch
-from vsform.config.load import load_scenario, scenario_from_dict
 from vsform.sim.run import simulate
-from vsform.core.closed_loop import System
-from vsform.build import build_system
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENT = ROOT / "scenarios" / "experiment-coupled.yaml"

@@ -14,16 +14,15 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vsform.config import docs
-from vsform.sim.check import check
-from vsform.errors import ScenarioError
-from vsform.config.starter import STARTER_TOML, STARTER_YAML
-from vsform.config.scenario import Scenario
-from vsform.config.overrides import apply_overrides, parse_override
-from vsform.config.load import load_scenario, scenario_from_dict
-from vsform.sim.run import simulate
-from vsform.core.closed_loop import System
 from vsform.build import build_system
+from vsform.config import docs
+from vsform.config.load import load_scenario, scenario_from_dict
+from vsform.config.overrides import apply_overrides, parse_override
+from vsform.config.scenario import Scenario
+from vsform.config.starter import STARTER_TOML, STARTER_YAML
+from vsform.errors import ScenarioError
+from vsform.sim.check import check
+from vsform.sim.run import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -469,7 +468,7 @@ def test_the_new_shipped_scenarios_exist():
 @pytest.mark.parametrize("name", NEW_SHIPPED)
 def test_new_shipped_scenarios_converge(name):
     """Each richer scenario converges: I ends far below its peak, every robot near its place."""
-    from vsform.core.metrics import formation_index, tracking_error_norm
+    from vsform.result import formation_index, tracking_error_norm
 
     res = simulate(load_scenario(ROOT / "scenarios" / f"{name}.yaml"))
     index = formation_index(res)
@@ -484,7 +483,7 @@ def test_every_example_loads_checks_and_runs(path):
     sc = load_scenario(path)
     assert check(sc).ok, check(sc).text()
     res = simulate(sc)
-    from vsform.core.metrics import formation_index
+    from vsform.result import formation_index
 
     assert formation_index(res)[-1] < 1e-2 * formation_index(res).max()
 

@@ -8,14 +8,13 @@ from hypothesis import strategies as st
 from scipy.linalg import expm
 
 from vsform import paper
-from vsform.sim.check import check
-from vsform.core.metrics import tracking_error_norm
-from vsform.config.load import scenario_from_dict
-from vsform.sim.integrate import SolverOptions
-from vsform.timebase import output_grid
-from vsform.sim.run import simulate
-from vsform.core.closed_loop import System
 from vsform.build import build_system
+from vsform.config.load import scenario_from_dict
+from vsform.result import tracking_error_norm
+from vsform.sim.check import check
+from vsform.sim.integrate import SolverOptions
+from vsform.sim.run import simulate
+from vsform.timebase import output_grid
 
 
 def test_thetae_obeys_linear_closed_loop_exactly():

@@ -179,8 +179,8 @@ def write_engine_sweep(tmp_path: Path, name: str, engine: dict | None, **extra) 
 def test_a_batched_sweep_equals_the_engine_run_by_run(tmp_path):
     """Every row of a sweep in ensembles (two structures, batches of up to 5) is what engine.run and
     run_metrics give for that run alone, exactly; and the Recorded arrays are the Result's."""
-    from vsform.engine import EngineOptions, run
     from vsform.config.load import scenario_from_dict
+    from vsform.engine import EngineOptions, run
     from vsform.sweep import batches, ensemble_recorded, route, run_metrics, table_columns
 
     path = write_engine_sweep(tmp_path, "batched", {"kind": "ensemble", "step": 0.01, "batch": 5})
@@ -330,8 +330,8 @@ def test_a_batched_sweep_killed_midway_and_restarted_gives_the_same_table(tmp_pa
 def test_a_member_that_diverges_does_not_take_its_batch_with_it(tmp_path):
     """One batch of 4; in two runs the desired speed vanishes at t = 2 s: those rows are 'diverged' (NaN),
     the other two are what engine.run gives alone."""
-    from vsform.engine import EngineOptions, run
     from vsform.config.load import scenario_from_dict
+    from vsform.engine import EngineOptions, run
     from vsform.sweep import run_metrics
 
     base = engine_base(duration=4.0)

@@ -25,7 +25,7 @@ from vsform.sim.check import check
 from vsform.sim.integrate import SolverOptions
 from vsform.sim.run import simulate
 from vsform.studies import paper
-from vsform.version import __version__
+from vsform.version import __version__ as __version__
 
 CITATION = (
     "A. Sadowska, T. van den Broek, H. Huijberts, N. van de Wouw, D. Kostić, H. Nijmeijer, "

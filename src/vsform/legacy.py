@@ -38,7 +38,7 @@ MOVED: dict[str, tuple[str, ...]] = {
     "vsform.simulate": ("vsform.sim.run", "vsform.sim.integrate", "vsform.timebase", "vsform.record"),
     "vsform.baselines": ("vsform.sim.baselines", "vsform.config.baselines", "vsform.config.resolve"),
     "vsform.network": ("vsform.sim.network", "vsform.config.network", "vsform.config.resolve", "vsform.core.graph",
-                       "vsform.build"),
+                       "vsform.build", "vsform.sim.sampled"),
     "vsform.scenario": ("vsform.config.scenario", "vsform.config.load", "vsform.config.overrides",
                         "vsform.config.validation", "vsform.config.starter"),
     "vsform.paper": ("vsform.studies.paper",),

@@ -28,10 +28,22 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from vsform.config.load import load_scenario
+from vsform.config.scenario import Scenario
+from vsform.config.starter import STARTER_TOML, STARTER_YAML
 from vsform.core.metrics import decay, peak, segment_bounds
 from vsform.errors import ScenarioError, SimulationError, VsformError
-from vsform.result import formation_index, tracking_error_norm, umask
+from vsform.io import atomic_path, umask
+from vsform.result import Result, formation_index, load_result, tracking_error_norm
+from vsform.runtime.config import Faults
+from vsform.runtime.launch import LaunchOptions, check_launchable, connect_hint, launch
+from vsform.sim.check import check
+from vsform.sim.run import simulate
+from vsform.studies.paper import run_paper
 from vsform.sweep import describe_plan, report_runs, run_sweep
+from vsform.version import __version__
+from vsform.views.animate import FORMATS, animate
+from vsform.views.plot import standard_figures
 from vsform.views.report import report_directory, write_report, write_sweep_report
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Distributed formation control of unicycle robots "
@@ -101,9 +113,8 @@ def progress_runner(label: str) -> Callable[[str, Any], Any]:
     """A simulate_case callable that shows a progress bar per case (rich; works without a terminal)."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from vsform.sim.run import simulate
 
-    def run(name: str, sc: Any) -> Any:
+    def run(name: str, sc: Scenario) -> Result:
         with Progress(TextColumn(f"{label} {name:<24}"), BarColumn(), TextColumn("t = {task.fields[t]:>7.1f} s"),
                       TimeElapsedColumn(), console=console, transient=False) as bar:
             task = bar.add_task(name, total=sc.duration, t=0.0)
@@ -126,7 +137,6 @@ def paper(
     Section-5 experiment with E-Puck robots in the loop (experiment-epuck/)."""
 
     def body() -> int:
-        from vsform.studies.paper import run_paper
 
         t0 = time.perf_counter()
         run = run_paper(out, simulate_case=progress_runner("simulating"))
@@ -310,7 +320,6 @@ def _write_summary_and_views(tmp: Path, result: Any, report: Any, summary: dict[
     """The parts of a run directory that `run` and `launch` share: summary.json, figures/, report.html."""
     (tmp / "summary.json").write_text(json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n", encoding="utf-8")
     if figures:
-        from vsform.views.plot import standard_figures
 
         standard_figures(result, tmp / "figures")
     if html_report:
@@ -364,7 +373,6 @@ def run_summary(result: Any, report: Any, source: str, overrides: list[str], wal
 
 
 def _resolved_header(source: str, overrides: list[str]) -> str:
-    from vsform.version import __version__
 
     lines = [f"# Resolved by vsform {__version__} from {source}" + (" with" if overrides else "") + ":"]
     lines += [f"#   --set {o}" for o in overrides]
@@ -389,9 +397,6 @@ def run_command(
     """
 
     def body() -> int:
-        from vsform.sim.check import check
-        from vsform.config.load import load_scenario
-        from vsform.sim.run import simulate
 
         overrides = list(set_ or [])
         sc = load_scenario(scenario, overrides)
@@ -442,8 +447,6 @@ def check_command(
     """
 
     def body() -> int:
-        from vsform.sim.check import check
-        from vsform.config.load import load_scenario
 
         sc = load_scenario(scenario, list(set_ or []))
         report = check(sc)
@@ -477,8 +480,6 @@ def plot_command(
     """Re-draw the figures of a saved run (paths, index I(t), errors, inputs) from its result.nc."""
 
     def body() -> int:
-        from vsform.views.plot import standard_figures
-        from vsform.result import load_result
 
         result = load_result(_result_file(directory))
         target = out if out is not None else (directory if directory.is_dir() else directory.parent) / "figures"
@@ -503,8 +504,6 @@ def animate_command(
     """Animate a saved run: the robots, their desired places, the virtual structure and I(t)."""
 
     def body() -> int:
-        from vsform.views.animate import FORMATS, animate
-        from vsform.result import load_result
 
         if fmt is not None and fmt not in FORMATS:
             raise ScenarioError(f"--format: expected one of {', '.join(FORMATS)}; got {fmt!r}")
@@ -533,8 +532,6 @@ def new_command(
     """Write a commented starter scenario (YAML, or TOML for a .toml name) to edit and run."""
 
     def body() -> int:
-        from vsform.result import atomic_path
-        from vsform.config.starter import STARTER_TOML, STARTER_YAML
 
         if file.suffix.lower() not in (".yaml", ".yml", ".toml"):
             raise ScenarioError(f"{file}: expected a name ending in .yaml, .yml or .toml (the format is taken from "
@@ -661,11 +658,6 @@ def launch_command(
     """
 
     def body() -> int:
-        from vsform.sim.check import check
-        from vsform.result import load_result
-        from vsform.runtime.config import Faults
-        from vsform.runtime.launch import LaunchOptions, check_launchable, connect_hint, launch
-        from vsform.config.load import load_scenario
 
         if clock not in ("lockstep", "realtime"):
             raise ScenarioError(f"--clock: expected lockstep or realtime; got {clock!r}")

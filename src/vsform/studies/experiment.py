@@ -33,7 +33,8 @@ from vsform.config.load import scenario_from_dict
 from vsform.config.profiles import EPUCK
 from vsform.config.scenario import Scenario
 from vsform.core.metrics import integral, peak, time_below, window_mean
-from vsform.result import Result, atomic_path, first_perturbation, formation_index, tracking_error_norm
+from vsform.io import atomic_path
+from vsform.result import Result, first_perturbation, formation_index, tracking_error_norm
 from vsform.sim.run import simulate
 from vsform.studies.cases import section5
 from vsform.studies.findings import decay_finding, larger_finding, peak_window

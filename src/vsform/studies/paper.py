@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from vsform.config.scenario import Scenario
-from vsform.result import Result, atomic_path, first_perturbation
+from vsform.io import atomic_path
+from vsform.result import Result, first_perturbation
 from vsform.sim.run import simulate
 from vsform.studies.cases import CASES, scenario, scenario_dir, section4, section5
 from vsform.studies.experiment import run_experiment

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from vsform.errors import ScenarioError
-from vsform.result import atomic_path
+from vsform.io import atomic_path
 from vsform.sweep.planning import RunSpec
 from vsform.sweep.spec import EngineSpec, Sweep
 

@@ -20,7 +20,8 @@ import numpy as np
 
 from vsform.core.metrics import formation_index_of, position_error_norm, response
 from vsform.errors import ScenarioError
-from vsform.result import Result, atomic_path
+from vsform.io import atomic_path
+from vsform.result import Result
 from vsform.sweep.planning import RunSpec
 from vsform.sweep.spec import MetricOptions, Sweep
 from vsform.views.table import METRICS, read_table_roles

@@ -23,7 +23,8 @@ from matplotlib.patches import Polygon
 from numpy.lib.stride_tricks import sliding_window_view
 
 from vsform.errors import ScenarioError
-from vsform.result import Result, atomic_path, formation_index
+from vsform.io import atomic_path
+from vsform.result import Result, formation_index
 from vsform.views.frames import even_frames, outline_ring
 from vsform.views.plot import _color
 

@@ -16,7 +16,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from vsform.result import Result, atomic_path, formation_index, tracking_error_norm
+from vsform.io import atomic_path
+from vsform.result import Result, formation_index, tracking_error_norm
 
 COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 

@@ -38,7 +38,8 @@ import yaml
 from vsform.config.load import scenario_from_dict
 from vsform.core.metrics import peak
 from vsform.errors import ScenarioError, VsformError
-from vsform.result import Result, atomic_path, formation_index, load_result, plain_data, tracking_error_norm
+from vsform.io import atomic_path, plain_data
+from vsform.result import Result, formation_index, load_result, tracking_error_norm
 from vsform.sim.check import check
 from vsform.views.figure import (
     UID_CENTRE,

@@ -13,8 +13,8 @@ sampled loop of :mod:`vsform.sim.sampled` and the networked law of :mod:`vsform.
    :class:`StateMsg` (at the send instants of ``network.period``);
 2. it waits for its neighbours' StateMsg of instant k -- lockstep: from every neighbour the world
    lists as a member of the step and that is alive; realtime: at most ``gather`` of a period;
-3. the messages pass through the scenario's simulated channels (``network``: the same realisation
-   as :func:`vsform.sim.network.deliver` -- lost, delayed, out of order), and the latest message received
+3. the messages pass through the scenario's simulated channels (``network``: the simulator's channel
+   set-up, :class:`vsform.sim.network.CoupledChannels` -- lost, delayed, out of order), and the latest message received
    from each neighbour is kept (an older one never replaces a newer one);
 4. under the ``drop_both`` timeout policy it publishes an :class:`AckMsg` (what it has heard; lockstep
    waits for its neighbours' acks): edge {i, j} is used iff i's latest message from j and j's latest
@@ -35,17 +35,16 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from types import FrameType
 
 import numpy as np
 
 from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
-from vsform.config.network import Network
 from vsform.config.realistic import Actuation
 from vsform.config.scenario import Scenario
-from vsform.core.graph import both_directions
 from vsform.core.law import (
     DynamicGains,
     coupled_sum_local,
@@ -53,10 +52,10 @@ from vsform.core.law import (
 )
 from vsform.core.tracking import tracking_error, tracking_error_rate
 from vsform.runtime import messages as m
-from vsform.runtime.bus import Bus
+from vsform.runtime.bus import Bus, Item
 from vsform.runtime.config import RuntimeConfig, read_config
 from vsform.sim.drive import WheelModel
-from vsform.sim.network import coupling_in_use, deliver, topology_of
+from vsform.sim.network import CoupledChannels
 from vsform.sim.sampled import DesiredTable, robot_profiles
 from vsform.timebase import instants, time_key
 
@@ -79,8 +78,9 @@ class RobotLaw:
     Attributes
     ----------
     control_t : (n_c,) control instants k * sample_period
-    senders : (M,) the neighbour sending on each incoming link (0-based), in the order of
-        :func:`vsform.sim.network.both_directions`, as :class:`vsform.sim.network.CoupledOverNetwork` sums them
+    coupled : the run's channel set-up (:class:`vsform.sim.network.CoupledChannels`, the simulator's)
+    incoming : (M,) its incoming links, in the order :class:`vsform.sim.network.CoupledOverNetwork` sums them
+    senders : (M,) the neighbour sending on each incoming link (0-based)
     neighbours : the robots it may ever be coupled to (any graph of the run), 0-based, sorted
     send_every : messages are sent every ``send_every`` control instants
     """
@@ -94,29 +94,20 @@ class RobotLaw:
         self.dynamic = system.law == "dynamic"
         self.h = float(sc.sample_period)
         self.control_t = instants(self.h, sc.duration)
-        net = sc.network if sc.network is not None else Network()
-        self.timeout = float(net.timeout)
-        self.policy = net.on_timeout
-        g = system.graph
-        self.topo = topology_of(sc, g.edges, np.stack([g.ct_x, g.ct_y, g.ct_theta], axis=-1), self.control_t)
-        links = both_directions(self.topo.edges)
-        self.incoming = np.flatnonzero(links.receiver == i)
-        self.senders = links.sender[self.incoming].astype(int)
-        self.edge_of = self.incoming // 2
-        self.gain = self.topo.gains[self.edge_of]  # (M, 3)
+        # the simulator's channel set-up (vsform.sim.network); this robot uses its incoming links
+        self.coupled = coupled = CoupledChannels.of(sc, system, self.control_t)
+        self.timeout = coupled.channels.timeout
+        self.policy = coupled.channels.policy
+        self.incoming = coupled.incoming(i)
+        self.senders = coupled.links.sender[self.incoming].astype(int)
+        self.gain = coupled.gains[self.incoming]  # (M, 3)
         self.neighbours = sorted(set(self.senders.tolist()))
         self.link_of = {int(j): k for k, j in enumerate(self.senders)}
-        deliveries = deliver(sc, links, self.control_t, sc.seed)
+        deliveries = coupled.channels.deliveries
         self.send_steps = deliveries.send_steps
         self.send_every = int(self.send_steps[1] - self.send_steps[0]) if self.send_steps.size > 1 else 1
         self.lost = deliveries.lost[self.incoming]  # (M, n_s)
-        n_c = self.control_t.size
-        ckeys = time_key(self.control_t)
-        arrival = deliveries.arrival[self.incoming]
-        avail = np.full(arrival.shape, n_c, dtype=np.int64)
-        ok = np.isfinite(arrival)
-        avail[ok] = np.searchsorted(ckeys, time_key(arrival[ok]), side="left")  # as deliver(): first instant >= arrival
-        self.avail = avail
+        self.avail = deliveries.available[self.incoming]  # (M, n_s) first instant it is held (n_c: never)
         self.desired = DesiredTable(system.formation, self.control_t)
         self.c = np.stack([system.gains.c_x, system.gains.c_y, system.gains.c_theta], axis=-1)[i]
         dg = system.dynamic_gains
@@ -136,7 +127,7 @@ class RobotLaw:
 
     def edge_active(self, k: int) -> np.ndarray:
         """(M,) bool: whether each incoming link's edge is in the graph at instant k (``network.schedule``)."""
-        return self.topo.active[self.topo.mode[k]][self.edge_of]
+        return self.coupled.active(k)[self.incoming]
 
     def error(self, k: int, state: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Its error (14) at instant k from its measured state (3,) or (5,), and (dynamic law) its error
@@ -183,17 +174,14 @@ class RobotLaw:
 
     def fresh(self, k: int, sent: np.ndarray) -> np.ndarray:
         """Whether messages sent at instants ``sent`` (-1: none) are at most ``timeout`` old at instant k."""
-        sent = np.asarray(sent)
-        age = np.where(sent >= 0, self.control_t[k] - self.control_t[np.maximum(sent, 0)], np.inf)
-        return age <= self.timeout + _EPS
+        return self.coupled.channels.fresh(k, sent)
 
     def in_use(self, k: int, latest: np.ndarray, their_view: np.ndarray) -> np.ndarray:
-        """(M,) bool: the links whose latest message the law uses at instant k, by the timeout policy of
-        :mod:`vsform.sim.network`. ``latest``: send instant of the latest message received on each link;
-        ``their_view``: the send instant of the latest message each neighbour reports having from this
-        robot (-1 none), as of its latest ack/state."""
-        return coupling_in_use(self.policy, self.edge_active(k), latest >= 0, self.fresh(k, latest),
-                               self.fresh(k, their_view))
+        """(M,) bool: the links whose latest message the law uses at instant k, by the timeout rule of
+        :meth:`vsform.sim.network.Channels.in_use`. ``latest``: send instant of the latest message received
+        on each link; ``their_view``: the send instant of the latest message each neighbour reports having
+        from this robot (-1 none), as of its latest ack/state."""
+        return self.coupled.channels.in_use(k, self.edge_active(k), latest, their_view)
 
 
 # ------------------------------------------------------------------------------------------- process
@@ -212,7 +200,7 @@ class Agent:
     ``notes`` holds the reasons of the first dropped messages.
     """
 
-    def __init__(self, cfg: RuntimeConfig, robot: int, bus: Any) -> None:
+    def __init__(self, cfg: RuntimeConfig, robot: int, bus: Bus) -> None:
         self.cfg = cfg
         self.run = cfg.run
         self.robot = robot
@@ -285,11 +273,11 @@ class Agent:
         if len(notes) < MAX_REPORTED:
             notes.append(detail)
 
-    def pump(self, until: Any, deadline: float | None) -> bool:
+    def pump(self, until: Callable[[], bool], deadline: float | None) -> bool:
         """Handle inbox items until ``until()`` holds (True) or the wall-clock ``deadline`` passes (False)."""
         return self.bus.pump(until, deadline, lambda: self.finished, self.dispatch)
 
-    def dispatch(self, item: Any) -> None:
+    def dispatch(self, item: Item) -> None:
         if item.tag == "token":
             kind, role, robot, _ = m.parse_token(item.key)
             if kind != "alive":
@@ -334,6 +322,8 @@ class Agent:
                 self._bad("malformed", f"pose of {len(msg.state)} numbers; the {law} law needs {width}")
                 return
             self.poses.append(msg)
+            return
+        if not isinstance(msg, m.StateMsg | m.AckMsg):  # the kinds subscribed leave only these
             return
         j = msg.robot - 1
         link = self.law.link_of.get(j)
@@ -457,7 +447,7 @@ class Agent:
         topo = self.law.edge_active(k)
         self._used += int(use.sum())
         self._possible += int(topo.sum())
-        ages = self.law.control_t[k] - self.law.control_t[np.maximum(self.latest[use], 0)]
+        ages = self.law.coupled.channels.age(k, self.latest[use])
         self._age_sum += float(ages.sum())
         t = float(self.law.control_t[k])
         for l in np.flatnonzero(use != self.used_prev):
@@ -511,7 +501,7 @@ def main(argv: list[str] | None = None) -> int:
     bus = Bus(cfg.bus(tuple(a.connect), tuple(a.listen)))
     stop = {"now": False}
 
-    def on_term(signum: int, frame: Any) -> None:
+    def on_term(signum: int, frame: FrameType | None) -> None:
         stop["now"] = True
         raise SystemExit(0)
 

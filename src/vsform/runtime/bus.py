@@ -19,9 +19,12 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from vsform.errors import CommunicationError
+
+if TYPE_CHECKING:
+    from vsform.runtime.messages import BaseMessage
 
 LOOPBACK = "tcp/127.0.0.1:0"
 
@@ -29,7 +32,7 @@ LOOPBACK = "tcp/127.0.0.1:0"
 def import_zenoh() -> Any:
     """The ``zenoh`` module (``pip install 'vsform[runtime]'``), or a clear error."""
     try:
-        import zenoh
+        import zenoh  # the optional extra [runtime], imported only when a session is opened
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise CommunicationError(
             "vsform launch needs Zenoh: pip install 'vsform[runtime]' (the eclipse-zenoh package)"
@@ -96,7 +99,7 @@ class Bus:
         self._closed = False
 
     # ---------------------------------------------------------------------------------- sending
-    def put(self, key: str, message: Any) -> None:
+    def put(self, key: str, message: BaseMessage | bytes) -> None:
         """Publish a message (a :mod:`vsform.runtime.messages` model, or raw bytes) on ``key``."""
         payload = message if isinstance(message, bytes) else message.encode()
         with self._lock:

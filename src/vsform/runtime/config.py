@@ -70,7 +70,6 @@ class RuntimeConfig(BaseModel):
         return BusConfig(listen=listen if listen else self.listen, connect=connect if connect else self.connect)
 
     def write(self, path: Path) -> Path:
-
         with atomic_path(path) as tmp:
             tmp.write_text(self.model_dump_json(indent=1), encoding="utf-8")
         return path

@@ -26,6 +26,7 @@ import os
 import re
 import secrets
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -219,8 +220,6 @@ def connect_hint(listen: str, host: str | None = None) -> str:
     if match is None or match["host"] not in WILDCARD_HOSTS:
         return listen
     if host is None:
-        import socket
-
         host = socket.gethostname() or "<this-host>"
     return f"{match['proto']}{host}{match['rest'] or ''}"
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, TypeVar, overload
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
@@ -179,11 +179,16 @@ Message = Annotated[
     PoseMsg | StateMsg | AckMsg | CommandMsg | TruthMsg | EventMsg | AgentReport | DoneMsg | StopMsg,
     Field(discriminator="kind"),
 ]
-_ADAPTER: TypeAdapter[Any] = TypeAdapter(Message)
+_ADAPTER: TypeAdapter[BaseMessage] = TypeAdapter(Message)
+M = TypeVar("M", bound=BaseMessage)
 MAX_PAYLOAD = 4 << 20
 
 
-def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[BaseMessage] | None = None) -> Any:
+@overload
+def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[M]) -> M: ...
+@overload
+def decode(payload: bytes, *, run: str, key: str | None = None, expect: None = None) -> BaseMessage: ...
+def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[BaseMessage] | None = None) -> BaseMessage:
     """Decode and validate one message.
 
     Parameters
@@ -218,11 +223,12 @@ def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[Bas
         where = ".".join(str(p) for p in first["loc"])
         raise MalformedMessageError(f"{where}: {first['msg']}") from None
     if expect is not None and not isinstance(msg, expect):
-        raise MalformedMessageError(f"expected a {expect.__name__} message; got kind {msg.kind!r}")
+        raise MalformedMessageError(f"expected a {expect.__name__} message; got kind {raw.get('kind')!r}")
     if key is not None:
         robot = sender_of_key(key)
-        if robot is not None and getattr(msg, "robot", robot) != robot:
-            raise MalformedMessageError(f"key {key} is robot {robot}'s; the message says robot {msg.robot}")
+        said = getattr(msg, "robot", robot)  # the messages of a robot key name their robot; others have none
+        if robot is not None and said != robot:
+            raise MalformedMessageError(f"key {key} is robot {robot}'s; the message says robot {said}")
     return msg
 
 

@@ -16,16 +16,19 @@ import json
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import numpy as np
 
 from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
-from vsform.result import Result, atomic_path
+from vsform.io import atomic_path
+from vsform.result import Result
 from vsform.runtime import messages as m
-from vsform.runtime.bus import Bus
+from vsform.runtime.bus import Bus, Item
 from vsform.runtime.config import RuntimeConfig, read_config
 from vsform.sim.sampled import pack_result
 from vsform.timebase import output_grid
@@ -37,7 +40,7 @@ REPORT_GRACE = 3.0
 class Recorder:
     """Collects a run's messages; :meth:`result` packs them."""
 
-    def __init__(self, cfg: RuntimeConfig, bus: Any) -> None:
+    def __init__(self, cfg: RuntimeConfig, bus: Bus) -> None:
         self.cfg, self.bus, self.run = cfg, bus, cfg.run
         self.sc = scenario_from_dict(cfg.scenario, "runtime configuration")
         self.system = build_system(self.sc)
@@ -67,10 +70,10 @@ class Recorder:
         self.pump(lambda: self.world_seen, deadline)
         b.token(m.ready_key(run, "recorder", self.cfg.digest))
 
-    def pump(self, until: Any, deadline: float | None) -> bool:
+    def pump(self, until: Callable[[], bool], deadline: float | None) -> bool:
         return self.bus.pump(until, deadline, lambda: self.terminate, self.dispatch)
 
-    def dispatch(self, item: Any) -> None:
+    def dispatch(self, item: Item) -> None:
         if item.tag == "token":
             kind, role, robot, _ = m.parse_token(item.key)
             if kind != "alive":
@@ -138,7 +141,6 @@ class Recorder:
         return pack_result(self.system, t, states, vel, inputs, self.sc.to_dict(), info)
 
     def system_grid_size(self) -> int:
-
         return int(output_grid(self.sc.duration, self.sc.output_step).size)
 
     def runtime_info(self, n_ok: int) -> dict[str, Any]:
@@ -197,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     bus = Bus(cfg.bus(tuple(a.connect), tuple(a.listen)))
     rec = Recorder(cfg, bus)
 
-    def on_term(signum: int, frame: Any) -> None:
+    def on_term(signum: int, frame: FrameType | None) -> None:
         rec.terminate = True
 
     signal.signal(signal.SIGTERM, on_term)

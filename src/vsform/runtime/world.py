@@ -1,25 +1,28 @@
-"""The plant process: the robots and the camera, on the timeline of the sampled loop.
+"""The plant process: the robots and the camera, on the simulator's sampled-data timeline.
 
-The world is :func:`vsform.sim.sampled.simulate_sampled` with its controller taken out and put on
-the bus. It builds the same plant (:func:`~vsform.sim.sampled.make_plant`: the ideal models (10)/(29)
-advanced exactly between events, or MuJoCo), the same camera (frames every ``sensing.period`` with
-seeded noise, drops and latency, from the same random streams) and the same actuation link (command
-latency and loss), and processes the events of one instant in the same order: pose jumps, frames
-taken, frames received, the control instant, commands applied, the output sample. At a control
-instant it publishes each robot's latest received pose (:class:`~vsform.runtime.messages.PoseMsg`) and
-takes the robots' wheel commands (:class:`~vsform.runtime.messages.CommandMsg`) instead of computing them:
+The world runs :class:`vsform.sim.timeline.Timeline` -- the event loop of
+:func:`vsform.sim.sampled.simulate_sampled` -- with the same plant (:func:`~vsform.sim.sampled.make_plant`:
+the ideal models (10)/(29) advanced exactly between events, or MuJoCo), the same camera (frames every
+``sensing.period`` with seeded noise, drops and latency, from the same random streams), the same
+actuation link and command queue (latency and loss) and the same order of the events of one instant:
+pose jumps, frames taken, frames received, the control instant, commands applied, the output sample.
+What differs is the controller stage chain: instead of the law, the world publishes each robot's latest
+received pose (:class:`~vsform.runtime.messages.PoseMsg`) and takes the robots' wheel commands
+(:class:`~vsform.runtime.messages.CommandMsg`) from the bus; and the pace (how the timeline gets from
+one event time to the next):
 
-- ``lockstep``: it waits for the command of instant k from every *member* of the step (the agents that
-  are up and ready; one that dies is dropped as soon as Zenoh withdraws its liveliness token), so the
-  run is deterministic and equals the sampled loop;
-- ``realtime``: the instants follow the wall clock; a command is applied when it arrives (plus the
-  actuation latency), whatever the instant.
+- ``lockstep``: at a control instant it waits for the command of instant k from every *member* of the
+  step (the agents that are up and ready; one that dies is dropped as soon as Zenoh withdraws its
+  liveliness token), so the run is deterministic and equals the sampled loop. The chain is
+  commands from the bus -> :class:`~vsform.sim.timeline.Link` -> the robots' watchdog;
+- ``realtime``: the event times follow the wall clock; a command is applied when it arrives (plus the
+  actuation latency), whatever the instant. The chain is the poses published -> the watchdog.
 
 Watchdog (the robots' firmware): a robot whose last command to reach it is older than
 ``command_timeout`` is stopped -- kinematic law: wheels at rest; dynamic law: braked to rest within one
-sample (F = -m v / h, tau = -J omega / h with the plant's true m, J) -- at every instant until a command
-reaches it again. The
-true state on the output grid goes to the recorder (:class:`~vsform.runtime.messages.TruthMsg`).
+sample (F = -m v / h, tau = -J omega / h with the plant's true m, J of (29)) -- at every instant until a
+command reaches it again. The true state on the output grid goes to the recorder
+(:class:`~vsform.runtime.messages.TruthMsg`).
 
 Stop (a :class:`~vsform.runtime.messages.StopMsg`, or the launcher gone): the world ends the run at its
 next instant, but never before the initial sample at t = 0; stopped while starting up, it first waits
@@ -34,19 +37,20 @@ import signal
 import sys
 import time
 from collections import deque
-from typing import Any
+from collections.abc import Callable
+from functools import partial
+from types import FrameType
 
 import numpy as np
 
 from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
-from vsform.config.realistic import Actuation, Sensing
 from vsform.runtime import messages as m
-from vsform.runtime.bus import Bus
+from vsform.runtime.bus import Bus, Item
 from vsform.runtime.config import RuntimeConfig, read_config
 from vsform.sim.drive import WheelModel, body_force, body_velocity
 from vsform.sim.sampled import make_plant, robot_profiles, true_mass_inertia
-from vsform.timebase import instants, output_grid, time_key
+from vsform.sim.timeline import Chain, Commands, Sensed, Stage, Timeline
 
 _EPS = 1e-9
 STOP_GRACE = 10.0
@@ -54,10 +58,10 @@ STOP_GRACE = 10.0
 
 
 class World:
-    """The world process of one run (see the module docstring)."""
+    """The world process of one run (see the module docstring): the timeline's controller stages, its
+    pace and its output, over the bus."""
 
-    def __init__(self, cfg: RuntimeConfig, bus: Any) -> None:
-
+    def __init__(self, cfg: RuntimeConfig, bus: Bus) -> None:
         self.cfg, self.bus, self.run = cfg, bus, cfg.run
         sc = scenario_from_dict(cfg.scenario, "runtime configuration")
         if m.scenario_digest(sc.to_dict()) != cfg.digest:
@@ -68,26 +72,15 @@ class World:
         self.system = system = build_system(sc)
         self.n = n = system.n_robots
         self.h = h = float(sc.sample_period)
-        self.sensing = sc.sensing if sc.sensing is not None else Sensing.model_validate({})
-        self.actuation = sc.actuation if sc.actuation is not None else Actuation.model_validate({})
-        self.wheels = WheelModel.from_profiles(robot_profiles(sc))
-        self.plant = make_plant(sc, system)
-        self.true_mass, self.true_inertia = true_mass_inertia(sc, system)
-        self.rng_noise, self.rng_drop, self.rng_loss = (
-            np.random.default_rng(s) for s in np.random.SeedSequence(sc.seed).spawn(3))
-        self.noise_scale = np.array([self.sensing.position_std, self.sensing.position_std, self.sensing.heading_std])
-        self.command_timeout = cfg.command_timeout if cfg.command_timeout is not None else 5.0 * h
-        self.control_t = instants(h, sc.duration)
-        self.frame_t = instants(self.sensing.period if self.sensing.period is not None else h, sc.duration)
-        self.grid = output_grid(sc.duration, sc.output_step)
-        self.jumps = list(system.jumps)
         self.realtime = cfg.clock == "realtime"
-        cands = [self.control_t, self.frame_t, self.grid, [j.time for j in self.jumps], [0.0, sc.duration],
-                 self.frame_t + self.sensing.latency]
-        if not self.realtime:  # realtime commands arrive when they arrive
-            cands.append(self.control_t + self.actuation.latency)
-        bps = np.unique(time_key(np.concatenate([np.asarray(c, dtype=float) for c in cands])))
-        self.bps = bps[bps <= time_key(sc.duration)]
+        self.plant = make_plant(sc, system)
+        # realtime commands arrive when they arrive: not through the timeline's command queue
+        self.timeline = Timeline(sc, system, self.plant, queued_commands=not self.realtime)
+        self.control_t, self.grid = self.timeline.control_t, self.timeline.grid
+        self.actuation = self.timeline.actuation
+        self.wheels = WheelModel.from_profiles(robot_profiles(sc))
+        self.true_mass, self.true_inertia = true_mass_inertia(sc, system)
+        self.command_timeout = cfg.command_timeout if cfg.command_timeout is not None else 5.0 * h
         # state
         self.alive: set[int] = set()
         self.ready: set[int] = set()
@@ -95,19 +88,28 @@ class World:
         self.stop_reason: str | None = None
         self.cmd_inbox: dict[int, m.CommandMsg] = {}  # lockstep: the commands of the current instant
         self.rt_cmds: deque[m.CommandMsg] = deque()  # realtime: commands as they arrive
+        # realtime: commands on their way, (due time, seq, robot, body, wheels)
+        self.rt_due: list[tuple[float, int, int, np.ndarray, np.ndarray]] = []
+        self.rt_seq = 0
+        self.t_plant = 0.0  # the plant's time (the pace's)
+        self.t_wall0: float | None = None
         self.last_k = np.full(n, -1, dtype=np.int64)
         self.last_cmd_t = np.zeros(n)  # the watchdog counts from the start of the run
-        self.stopped = np.zeros(n, dtype=bool)
+        self.stopped_robots = np.zeros(n, dtype=bool)
         self.ever_member: set[int] = set()
         self.members: set[int] = set()
-        self.t_now = 0.0
         self.join_at = {r: t for r, t in cfg.faults.join.items() if 1 <= r <= n}
         self.join_asked: set[int] = set()
-        self.counts: dict[str, Any] = {k: 0 for k in (
-            "frames", "frames_dropped", "commands", "commands_lost", "commands_saturated", "commands_received",
-            "malformed", "late_commands", "missing_commands", "watchdog_stops", "wait_timeouts", "instants")}
+        self.counts: dict[str, int] = {k: 0 for k in (
+            "commands_received", "malformed", "late_commands", "missing_commands", "watchdog_stops",
+            "wait_timeouts", "instants")}
         self.lateness: list[float] = []
         self.notes: list[str] = []
+
+    @property
+    def t_now(self) -> float:
+        """The event time the timeline is at [s]."""
+        return self.timeline.now
 
     # ------------------------------------------------------------------------------------ plumbing
     def event(self, what: str, robot: int | None = None, detail: str = "") -> None:
@@ -134,14 +136,14 @@ class World:
             self.event("missing_at_start", detail=f"started without robots {missing}"
                        + ("" if self.recorder_ready else " and without the recorder"))
 
-    def pump(self, until: Any, deadline: float | None) -> bool:
+    def pump(self, until: Callable[[], bool], deadline: float | None) -> bool:
         return self.bus.pump(until, deadline, lambda: self.stop_reason is not None, self.dispatch)
 
     def drain(self) -> None:
         while (item := self.bus.get(0)) is not None:
             self.dispatch(item)
 
-    def dispatch(self, item: Any) -> None:
+    def dispatch(self, item: Item) -> None:
         if item.tag == "token":
             kind, role, robot, digest = m.parse_token(item.key)
             if role == "robot" and robot is not None and 1 <= robot <= self.n:
@@ -192,7 +194,7 @@ class World:
         else:
             self.cmd_inbox[cmd.robot] = cmd
 
-    def _malformed(self, key: str, why: Any) -> None:
+    def _malformed(self, key: str, why: object) -> None:
         """Count a dropped message; keep the reasons of the first few for the summary."""
         self.counts["malformed"] += 1
         if len(self.notes) < 5:
@@ -230,13 +232,13 @@ class World:
         this instant's) is older than ``command_timeout`` is stopped (kinematic: wheels at rest; dynamic:
         the brake), at every instant until a command reaches it again."""
         stale = ~reached & (t - self.last_cmd_t > self.command_timeout + _EPS)
-        newly = stale & ~self.stopped
+        newly = stale & ~self.stopped_robots
         for i in np.flatnonzero(newly):
             self.counts["watchdog_stops"] += 1
             self.event("watchdog_stop", int(i) + 1, f"no command reached robot {i + 1} for "
                        f"{t - self.last_cmd_t[i]:.3g} s (> {self.command_timeout:g} s): stopped")
-        self.stopped |= stale
-        self.stopped &= ~reached
+        self.stopped_robots |= stale
+        self.stopped_robots &= ~reached
         if stale.any():
             body, wheel = self._stop_command()
             self.plant.apply(body, wheel, stale)
@@ -248,8 +250,7 @@ class World:
                 self.join_asked.add(r)
                 self.event("join_due", r, f"robot {r}'s agent is due to join at t = {tj:g} s")
                 if not self.realtime:  # lockstep: wait for it here, so the join instant is deterministic
-                    ok = self.pump(lambda r=r: r in (self.ready & self.alive),
-                                   time.monotonic() + self.cfg.startup_timeout)
+                    ok = self.pump(partial(self._is_up, r), time.monotonic() + self.cfg.startup_timeout)
                     if not ok and self.stop_reason is None:
                         self.event("join_failed", r, f"robot {r}'s agent did not come up within "
                                    f"{self.cfg.startup_timeout:g} s")
@@ -260,177 +261,149 @@ class World:
         self.members = current
         return current
 
+    def _is_up(self, robot: int) -> bool:
+        return robot in (self.ready & self.alive)
+
     def _all_commands(self, k: int, members: set[int]) -> bool:
         """Whether every member of the step has sent its command of instant k (or is gone)."""
         return all((r in self.cmd_inbox and self.cmd_inbox[r].k >= k) or r not in self.alive for r in members)
 
-    def publish_poses(self, k: int, t: float, measured: np.ndarray, seen: np.ndarray, taken: np.ndarray,
-                      members: set[int]) -> None:
+    def publish_poses(self, sensed: Sensed, members: set[int]) -> None:
         """Each robot's latest received pose -- none to anybody until a frame of every robot has arrived:
         the sampled loop's controller holds every robot at rest until then, and so do the agents."""
         mem = sorted(members)
-        located = bool(seen.all())
+        located = sensed.located
+        k, measured, taken = sensed.k, sensed.measured, sensed.taken
+        t = float(self.control_t[k])
         for i in range(self.n):
             self.bus.put(m.robot_key(self.run, i + 1, "pose"), m.PoseMsg(
                 run=self.run, robot=i + 1, k=k, t=t, state=measured[i].tolist() if located else None,
                 frame_time=float(taken[i]) if located else None, members=mem))
 
+    # ------------------------------------------------------------------- the controller stages
+    def poses_out(self, sensed: Sensed, commands: Commands) -> Commands:
+        """Realtime stage: publish the poses of the instant; the commands come on their own time."""
+        self.counts["instants"] += 1
+        self.publish_poses(sensed, self._members(sensed.t))
+        return commands
+
+    def commands_in(self, sensed: Sensed, commands: Commands) -> Commands:
+        """Lockstep stage (in place of the law): publish the poses of instant k, wait for every member's
+        command of instant k (at most ``step_timeout``), and issue those that came (body and wheel
+        values as the robots' wheels make them)."""
+        self.counts["instants"] += 1
+        k, n = sensed.k, self.n
+        members = self._members(sensed.t)
+        self.publish_poses(sensed, members)
+        complete_step = self.pump(lambda: self._all_commands(k, members), time.monotonic() + self.cfg.step_timeout)
+        if not complete_step and self.stop_reason is None:
+            self.counts["wait_timeouts"] += 1
+        body, wheel = np.zeros((n, 2)), np.zeros((n, 2))
+        fresh, saturated = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        for r, cmd in list(self.cmd_inbox.items()):
+            if cmd.k != k:
+                self.counts["late_commands"] += int(cmd.k < k)
+                continue
+            i = r - 1
+            body[i], wheel[i] = self._body_wheels(cmd)
+            fresh[i], saturated[i] = True, cmd.saturated
+            self.last_k[i] = k
+        self.cmd_inbox.clear()
+        self.counts["missing_commands"] += len([r for r in members if not fresh[r - 1]])
+        return Commands(body, wheel, fresh, saturated, commands.delivered)
+
+    def watchdog(self, sensed: Sensed, commands: Commands) -> Commands:
+        """The robots' firmware, after the link: a command that got through resets a robot's watchdog;
+        a robot without one for longer than ``command_timeout`` is stopped now (:meth:`_watchdog`)."""
+        reached = commands.delivered
+        self.last_cmd_t[reached] = sensed.t
+        self._watchdog(sensed.t, reached)
+        return commands
+
+    def stages(self) -> list[Stage]:
+        """The controller chain of this clock (see the module docstring)."""
+        if self.realtime:
+            return [self.poses_out, self.watchdog]
+        return [self.commands_in, self.timeline.link, self.watchdog]
+
+    # ------------------------------------------------------------------------------ the pace
+    def reach(self, t: float) -> None:
+        """Bring the plant to event time ``t``: lockstep, exactly, then take what the bus has brought;
+        realtime, when the wall clock gets there, applying commands as they arrive (plus the actuation
+        latency, each lost with the link's probability)."""
+        if not self.realtime:
+            self._advance(t)
+            self.drain()
+            return
+        assert self.t_wall0 is not None
+        counts, link, latency = self.timeline.counts, self.timeline.link, self.actuation.latency
+        while True:
+            self.drain()
+            now = time.monotonic() - self.t_wall0
+            while self.rt_cmds:
+                cmd = self.rt_cmds.popleft()
+                i = cmd.robot - 1
+                if cmd.k <= self.last_k[i]:
+                    self.counts["late_commands"] += 1
+                    continue
+                self.last_k[i] = cmd.k
+                arrive = max(now, self.t_plant)
+                counts["commands"] += 1
+                counts["commands_saturated"] += int(cmd.saturated)
+                if link.lost():
+                    counts["commands_lost"] += 1
+                    continue
+                self.last_cmd_t[i] = arrive
+                self.stopped_robots[i] = False
+                body, wheel = self._body_wheels(cmd)
+                heapq.heappush(self.rt_due, (arrive + latency, self.rt_seq, i, body, wheel))
+                self.rt_seq += 1
+            if self.rt_due and self.rt_due[0][0] <= min(now, t):
+                due, _, i, body, wheel = heapq.heappop(self.rt_due)
+                self._advance(max(due, self.t_plant))
+                mask = np.zeros(self.n, dtype=bool)
+                mask[i] = True
+                bb, ww = np.zeros((self.n, 2)), np.zeros((self.n, 2))
+                bb[i], ww[i] = body, wheel
+                self.plant.apply(bb, ww, mask)
+                continue
+            if now >= t or self.stop_reason is not None:
+                break
+            nxt = min(t, self.rt_due[0][0]) if self.rt_due else t
+            item = self.bus.get(max(0.0, nxt - now))
+            if item is not None:
+                self.dispatch(item)
+        self._advance(t)
+        self.lateness.append(time.monotonic() - self.t_wall0 - t)
+
+    def _advance(self, t: float) -> None:
+        if t > self.t_plant:
+            self.plant.advance(self.t_plant, t)
+            self.t_plant = t
+
+    def stopped(self) -> bool:
+        return self.stop_reason is not None
+
+    # ----------------------------------------------------------------------------- the output
+    def sample(self, index: int, t: float, state: np.ndarray, velocity: np.ndarray, applied: np.ndarray) -> None:
+        """Output sample ``index``: the true state to the recorder."""
+        self.bus.put(m.world_key(self.run, "truth"), m.TruthMsg(
+            run=self.run, index=index, t=t, state=state.tolist(),
+            velocity=[tuple(v) for v in velocity.tolist()], applied=[tuple(a) for a in applied.tolist()]))
+
+    def diverged(self, t: float, robot: int) -> None:
+        self.event("diverged", robot, f"the state of robot {robot} is not finite at t = {t:g} s")
+
     def run_loop(self) -> tuple[bool, int]:
         """Run the timeline; returns (complete, number of output samples published)."""
-        n, plant, sens, act = self.n, self.plant, self.sensing, self.actuation
-        k_state = self.system.state_size
-        bps, n_bp = self.bps, self.bps.size
-
-        def where(times: np.ndarray) -> np.ndarray:
-            keys = time_key(times)
-            idx = np.searchsorted(bps, keys)
-            return np.where((idx < n_bp) & (bps[np.minimum(idx, n_bp - 1)] == keys), idx, n_bp)
-
-        control_bp, frame_bp, grid_bp = where(self.control_t), where(self.frame_t), where(self.grid)
-        frame_arrival_bp = where(self.frame_t + sens.latency)
-        command_arrival_bp = where(self.control_t + act.latency)
-        jump_bp = where(np.array([j.time for j in self.jumps], dtype=float))
-        measured = np.zeros((n, k_state))
-        taken = np.zeros(n)
-        seen = np.zeros(n, dtype=bool)
-        frames: deque[tuple[int, np.ndarray, np.ndarray, float]] = deque()
-        commands: deque[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = deque()
-        rt_due: list[tuple[float, int, int, np.ndarray, np.ndarray]] = []  # realtime: (t, seq, robot, body, wheels)
-        seq = 0
-        jp = fp = cp = op = 0
-        t_plant = 0.0
-        t_wall0 = self.t_wall0 = time.monotonic()
-        complete = True
+        self.t_wall0 = time.monotonic()
         self.event("started", detail=f"{self.cfg.clock} clock, members {sorted(self._members(0.0))}")
-        for b in range(n_bp):
-            t = float(bps[b])
-            if self.realtime:
-                # wait for the wall clock, applying commands as they arrive (plus the actuation latency)
-                while True:
-                    self.drain()
-                    now = time.monotonic() - t_wall0
-                    while self.rt_cmds:
-                        cmd = self.rt_cmds.popleft()
-                        i = cmd.robot - 1
-                        if cmd.k <= self.last_k[i]:
-                            self.counts["late_commands"] += 1
-                            continue
-                        self.last_k[i] = cmd.k
-                        arrive = max(now, t_plant)
-                        self.counts["commands"] += 1
-                        self.counts["commands_saturated"] += int(cmd.saturated)
-                        if self.rng_loss.random() < act.loss:
-                            self.counts["commands_lost"] += 1
-                            continue
-                        self.last_cmd_t[i] = arrive
-                        self.stopped[i] = False
-                        body, wheel = self._body_wheels(cmd)
-                        heapq.heappush(rt_due, (arrive + act.latency, seq, i, body, wheel))
-                        seq += 1
-                    if rt_due and rt_due[0][0] <= min(now, t):
-                        due, _, i, body, wheel = heapq.heappop(rt_due)
-                        due = max(due, t_plant)
-                        plant.advance(t_plant, due)
-                        t_plant = due
-                        mask = np.zeros(n, dtype=bool)
-                        mask[i] = True
-                        bb, ww = np.zeros((n, 2)), np.zeros((n, 2))
-                        bb[i], ww[i] = body, wheel
-                        plant.apply(bb, ww, mask)
-                        continue
-                    if now >= t or self.stop_reason is not None:
-                        break
-                    nxt = min(t, rt_due[0][0]) if rt_due else t
-                    item = self.bus.get(max(0.0, nxt - now))
-                    if item is not None:
-                        self.dispatch(item)
-                if t > t_plant:
-                    plant.advance(t_plant, t)
-                    t_plant = t
-                self.lateness.append(time.monotonic() - t_wall0 - t)
-            else:
-                self.drain()
-            if self.stop_reason is not None and op > 0:  # stopped: but never before the initial sample
-                complete = False
-                break
-            self.t_now = t
-            while jp < len(self.jumps) and jump_bp[jp] == b:
-                plant.jump(self.jumps[jp].robot, self.jumps[jp].delta)
-                jp += 1
-            while fp < self.frame_t.size and frame_bp[fp] == b:
-                meas = plant.state()
-                meas[:, :3] += self.rng_noise.standard_normal((n, 3)) * self.noise_scale
-                ok = self.rng_drop.random(n) >= sens.drop
-                self.counts["frames"] += n
-                self.counts["frames_dropped"] += int(n - ok.sum())
-                frames.append((int(frame_arrival_bp[fp]), meas, ok, float(self.frame_t[fp])))
-                fp += 1
-            while frames and frames[0][0] == b:
-                _, meas, ok, t_taken = frames.popleft()
-                measured[ok] = meas[ok]
-                taken[ok] = t_taken
-                seen |= ok
-            if cp < self.control_t.size and control_bp[cp] == b:
-                self.counts["instants"] += 1
-                members = self._members(t)
-                self.publish_poses(cp, float(self.control_t[cp]), measured, seen, taken, members)
-                body = np.zeros((n, 2))
-                wheel = np.zeros((n, 2))
-                fresh = np.zeros(n, dtype=bool)
-                if not self.realtime:
-                    k = cp
-                    complete_step = self.pump(lambda k=k, members=members: self._all_commands(k, members),
-                                              time.monotonic() + self.cfg.step_timeout)
-                    if not complete_step and self.stop_reason is None:
-                        self.counts["wait_timeouts"] += 1
-                    for r, cmd in list(self.cmd_inbox.items()):
-                        if cmd.k != k:
-                            self.counts["late_commands"] += int(cmd.k < k)
-                            del self.cmd_inbox[r]
-                            continue
-                        i = r - 1
-                        body[i], wheel[i] = self._body_wheels(cmd)
-                        fresh[i] = True
-                        self.last_k[i] = k
-                        self.counts["commands_saturated"] += int(cmd.saturated)
-                    self.cmd_inbox.clear()
-                    self.counts["missing_commands"] += len([r for r in members if not fresh[r - 1]])
-                    sent = self.rng_loss.random(n) >= act.loss  # the link, as the sampled loop draws it
-                    reached = fresh & sent
-                    self.last_cmd_t[reached] = t
-                    self.counts["commands"] += int(fresh.sum())
-                    self.counts["commands_lost"] += int((fresh & ~sent).sum())
-                    self._watchdog(t, reached)
-                    commands.append((int(command_arrival_bp[cp]), wheel, body, reached))
-                else:
-                    self._watchdog(t, np.zeros(n, dtype=bool))
-                cp += 1
-            while commands and commands[0][0] == b:
-                _, wheel_cmd, body_cmd, sent = commands.popleft()
-                plant.apply(body_cmd, wheel_cmd, sent)
-            if op < self.grid.size and grid_bp[op] == b:
-                s = plant.state()
-                self.bus.put(m.world_key(self.run, "truth"), m.TruthMsg(
-                    run=self.run, index=op, t=float(self.grid[op]), state=s.tolist(),
-                    velocity=[tuple(v) for v in plant.velocity().tolist()],
-                    applied=[tuple(a) for a in plant.applied().tolist()]))
-                op += 1
-                if not np.all(np.isfinite(s)):
-                    bad = int(np.argwhere(~np.all(np.isfinite(s), axis=-1))[0][0])
-                    self.event("diverged", bad + 1, f"the state of robot {bad + 1} is not finite at t = {t:g} s")
-                    complete = False
-                    break
-            if self.stop_reason is not None and op > 0:
-                complete = False
-                break
-            if not self.realtime and b + 1 < n_bp:
-                plant.advance(t, float(bps[b + 1]))
-        return complete, op
+        return self.timeline.run(Chain(self.stages()), self, pace=self)
 
     def summary(self, complete: bool, samples: int) -> m.DoneMsg:
-        counts = dict(self.counts)
-        counts.update(clock=self.cfg.clock, command_timeout=self.command_timeout,
-                      wall_s=time.monotonic() - getattr(self, "t_wall0", time.monotonic()),
+        counts: dict[str, object] = {**self.timeline.counts, **self.counts}
+        wall = time.monotonic() - self.t_wall0 if self.t_wall0 is not None else 0.0
+        counts.update(clock=self.cfg.clock, command_timeout=self.command_timeout, wall_s=wall,
                       members_at_end=sorted(self.members), stop_reason=self.stop_reason, malformed_notes=self.notes)
         if self.lateness:
             lat = np.asarray(self.lateness)
@@ -449,7 +422,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = read_config(a.config)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher stops us with a stop message
 
-    def on_term(signum: int, frame: Any) -> None:
+    def on_term(signum: int, frame: FrameType | None) -> None:
         raise SystemExit(1)
 
     signal.signal(signal.SIGTERM, on_term)

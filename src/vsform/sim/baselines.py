@@ -48,31 +48,26 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import cast
 
 import numpy as np
 
 from vsform.build import build_system
 from vsform.config.baselines import LeaderFollower
-from vsform.config.network import Network
 from vsform.config.resolve import leader_of, levels_of
 from vsform.config.scenario import Scenario
 from vsform.core.closed_loop import Evaluation, System
+from vsform.core.formation import DesiredMotion
 from vsform.core.graph import Links
 from vsform.core.law import GainMatrices, coupled_sum_local, coupled_sums, kinematic_inputs
 from vsform.core.tracking import tracking_error, tracking_error_rate
 from vsform.core.unicycle import advance_kinematic, kinematic_unicycle
 from vsform.record import record
+from vsform.result import Result
 from vsform.sim.integrate import SolverOptions, integrate
-from vsform.sim.network import deliver
+from vsform.sim.network import Channels, Deliveries
 from vsform.timebase import output_grid
 
-if TYPE_CHECKING:
-    from vsform.core.closed_loop import Evaluation, System
-    from vsform.core.formation import DesiredMotion
-    from vsform.core.law import GainMatrices
-    from vsform.result import Result
-    from vsform.sim.integrate import SolverOptions
 
 # ----------------------------------------------------------------------------------------------- the law
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -171,7 +166,9 @@ class LeaderFollowerLoop:
 
     @classmethod
     def of(cls, system: System, sc: Scenario) -> LeaderFollowerLoop:
-
+        """The loop of scenario ``sc`` (which has a ``leader_follower``) on its ``system``."""
+        if sc.leader_follower is None:
+            raise ValueError("LeaderFollowerLoop needs a scenario with leader_follower")
         leaders = leader_of(sc)
         return cls(system, leaders, levels_of(leaders), sc.leader_follower,
                    GainMatrices.build(system.gains, system.graph.without_coupling()))
@@ -187,7 +184,6 @@ class LeaderFollowerLoop:
     def evaluate(self, t: np.ndarray, state: np.ndarray, desired: DesiredMotion | None = None) -> Evaluation:
         """The closed loop at times t (n_t,) for states (n_t, N, 3): leaders' (16), then followers' law
         level by level (each follower uses its leader's current pose and input)."""
-
         d = self.system.formation.desired(t) if desired is None else desired
         err = tracking_error(state[..., :3], d.x, d.y, d.theta)
         v, omega = kinematic_inputs(d.v, d.omega, coupled_sums(self.tracking, err))
@@ -204,7 +200,6 @@ def simulate_leader_follower(
     sc: Scenario, *, options: SolverOptions | None = None, progress: Callable[[float, float], None] | None = None
 ) -> Result:
     """The leader-follower baseline in continuous time (no ``sample_period``), by the core integrator."""
-
     system = cast("System", LeaderFollowerLoop.of(build_system(sc), sc))
     if options is None:
         ig = sc.integrator
@@ -220,21 +215,22 @@ def simulate_leader_follower(
 # ------------------------------------------------------------------------------------- over the network
 class LeaderFollowerOverNetwork:
     """The leader-follower law at each control instant, the leader's pose and velocity coming in its
-    messages over the link leader -> follower (a :data:`vsform.sim.sampled.ControlStep`)."""
+    messages over the link leader -> follower (a :class:`vsform.sim.timeline.ControlLaw`)."""
 
     def __init__(self, sc: Scenario, system: System, control_t: np.ndarray) -> None:
-
-        net: Network = sc.network if sc.network is not None else Network()
+        if sc.leader_follower is None:
+            raise ValueError("LeaderFollowerOverNetwork needs a scenario with leader_follower")
         self._system = system
         self._lf: LeaderFollower = sc.leader_follower
         self._leaders = leader_of(sc)
         self._levels = levels_of(self._leaders)
         followers = np.flatnonzero(self._leaders >= 0)
-        self._links = Links(self._leaders[followers].astype(np.int64), followers.astype(np.int64))
         self._link_of = np.full(system.n_robots, -1, dtype=np.int64)
         self._link_of[followers] = np.arange(followers.size)
-        self._deliveries = deliver(sc, self._links, control_t, sc.seed)
-        self._timeout, self._policy = net.timeout, net.on_timeout
+        self._channels = Channels.of(sc, Links(self._leaders[followers].astype(np.int64), followers.astype(np.int64)),
+                                     control_t)
+        self._deliveries = self._channels.deliveries
+        self._policy = self._channels.policy
         self._c = np.stack([system.gains.c_x, system.gains.c_y, system.gains.c_theta], axis=-1)
         self._sent = np.full((control_t.size, system.n_robots, 5), np.nan)  # (x, y, theta, v, omega) sent at k
         self._computed = np.zeros(control_t.size, dtype=bool)
@@ -242,11 +238,10 @@ class LeaderFollowerOverNetwork:
         self._steps = 0
 
     @property
-    def deliveries(self) -> Any:
+    def deliveries(self) -> Deliveries:
         return self._deliveries
 
     def __call__(self, k: int, t: float, measured: np.ndarray, desired: DesiredMotion) -> Evaluation:
-
         d = desired
         state = measured[None]
         err = tracking_error(state[..., :3], d.x, d.y, d.theta)
@@ -263,7 +258,8 @@ class LeaderFollowerOverNetwork:
                 src = src_all[links]
                 have = src >= 0
                 have[have] = self._computed[src[have]]
-                ok = have if self._policy == "hold" else have & (age_all[links] <= self._timeout + 1e-9)
+                # the timeout rule (a follower's link has no reverse: the leader never uses its follower)
+                ok = self._channels.in_use(k, np.ones(links.size, dtype=bool), np.where(have, src, -1))
                 self._fallback += int((~ok).sum())
                 self._steps += int(ok.size)
                 f, lk, s = idx[ok], self._leaders[idx[ok]], src[ok]
@@ -284,7 +280,8 @@ class LeaderFollowerOverNetwork:
         rate = tracking_error_rate(err, v, omega, d.v, d.omega)
         return Evaluation(d, err, rate, v, omega, v, omega, None, None, kinematic_unicycle(state, v, omega))
 
-    def report(self) -> dict[str, Any]:
+    def report(self) -> dict[str, object]:
+        """Counts for ``Result.info['network']``: the channels', and how often a follower fell back on (16)."""
         out = self._deliveries.report()
         out["controller"] = "leader_follower"
         out["follower_fallback"] = self._fallback / self._steps if self._steps else 0.0

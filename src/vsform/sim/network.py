@@ -55,32 +55,38 @@ spawned into loss / burst-state / delay streams, one draw per message whether or
 in use, so each realisation is reproducible bit for bit and changing one parameter leaves the other
 draws unchanged. All channels are realised before the run (:func:`deliver`): which message is the
 latest received by each link at each control instant is a table, fixed before the first step.
+The channel set-up -- the links, their realised deliveries and the timeout rule -- is :class:`Channels`
+(:class:`CoupledChannels` for the coupled law's two links per edge), written once for the simulator's
+laws (:class:`CoupledOverNetwork`, :class:`vsform.sim.baselines.LeaderFollowerOverNetwork`) and the
+runtime's agents (:class:`vsform.runtime.agent.RobotLaw`).
 """
 
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vsform.build import topology_of
+from vsform.build import Topology, topology_of
 from vsform.config.network import Channel, GilbertElliott, Network, TimeoutPolicy
 from vsform.config.resolve import selected_pairs
 from vsform.config.scenario import Scenario
-from vsform.core.closed_loop import Evaluation
+from vsform.core.closed_loop import Evaluation, System
+from vsform.core.formation import DesiredMotion
 from vsform.core.graph import Links, both_directions
 from vsform.core.law import coupled_sum_local, formation_law
 from vsform.core.tracking import tracking_error, tracking_error_rate
 from vsform.core.unicycle import dynamic_unicycle, kinematic_unicycle
 from vsform.timebase import time_key
 
-_EPS = 1e-9
+__all__ = [
+    "NETWORK_STREAM", "Channels", "CoupledChannels", "CoupledOverNetwork", "Deliveries", "coupling_in_use", "deliver",
+    "gilbert_elliott_states", "link_channels", "message_age", "topology_of", "uses_network",
+]
 
-if TYPE_CHECKING:
-    from vsform.core.closed_loop import Evaluation, System
-    from vsform.core.formation import DesiredMotion
+_EPS = 1e-9
+"""Slack of the timeout comparison [s]: an age equal to the timeout on paper is within it."""
 
 NETWORK_STREAM = 0x6E6574
 """First spawn key of the network's random streams (``'net'``), apart from every other stream of a run."""
@@ -89,9 +95,9 @@ NETWORK_STREAM = 0x6E6574
 
 def coupling_in_use(policy: TimeoutPolicy, active: np.ndarray, have: np.ndarray, fresh_here: np.ndarray,
                     fresh_there: np.ndarray) -> np.ndarray:
-    """The timeout policy, once for the simulator (:class:`CoupledOverNetwork`, all links) and the runtime
-    (:meth:`vsform.runtime.agent.RobotLaw.in_use`, one robot's incoming links): whether each link's latest
-    message is used.
+    """The timeout rule, written once (used through :meth:`Channels.in_use` by the coupled law of the
+    simulator and of the runtime's agents, and by the leader-follower baseline): whether each link's
+    latest message is used.
 
     Parameters
     ----------
@@ -100,12 +106,30 @@ def coupling_in_use(policy: TimeoutPolicy, active: np.ndarray, have: np.ndarray,
     active : the link's edge is in the graph at this instant (``network.schedule``)
     have : a message has been received on the link
     fresh_here : it is at most ``timeout`` old
-    fresh_there : the reverse link's latest message is (what the neighbour holds from this robot)
+    fresh_there : the reverse link's latest message is (what the neighbour holds from this robot);
+        all True for a link without a reverse (leader -> follower)
+
+    Returns
+    -------
+    (L,) bool. Under ``drop_both`` the coupling in use is that of a subgraph G(t) of the graph, so the
+    matrices (18)-(20) in use stay symmetric (see the module docstring).
     """
     if policy == "hold":
         return active & have
     use = active & have & fresh_here
     return use & fresh_there if policy == "drop_both" else use
+
+
+def message_age(control_t: np.ndarray, k: int, sent: np.ndarray) -> np.ndarray:
+    """Age t_k - t_send [s] at control instant ``k`` of messages sent at instants ``sent`` (-1: none, inf)."""
+    sent = np.asarray(sent)
+    return np.where(sent >= 0, control_t[k] - control_t[np.maximum(sent, 0)], np.inf)
+
+
+def uses_network(sc: Scenario) -> bool:
+    """Whether the sampled loop's law goes over the network's channels: a ``network``, or the
+    leader-follower baseline (whose followers hear their leaders over links)."""
+    return sc.network is not None or sc.leader_follower is not None
 
 
 # ------------------------------------------------------------------------------------------- deliveries
@@ -122,6 +146,8 @@ class Deliveries:
     lost : (L, n_s) bool, message lost (channel or failure)
     failed : (L, n_s) bool, sent while the link was down
     arrival : (L, n_s) arrival times [s] (inf for lost messages)
+    available : (L, n_s) the first control instant at or after each message's arrival (n_c: lost, or
+        after the run): from then on its receiver holds it
     """
 
     control_t: np.ndarray
@@ -130,13 +156,13 @@ class Deliveries:
     lost: np.ndarray
     failed: np.ndarray
     arrival: np.ndarray
+    available: np.ndarray
 
     def age(self, k: int) -> np.ndarray:
         """(L,) age t_k - t_send of each link's latest message at instant k [s]; inf where none."""
-        src = self.latest[:, k]
-        return np.where(src >= 0, self.control_t[k] - self.control_t[np.maximum(src, 0)], np.inf)
+        return message_age(self.control_t, k, self.latest[:, k])
 
-    def report(self) -> dict[str, Any]:
+    def report(self) -> dict[str, object]:
         """Counts for ``Result.info``: messages sent, lost in the channel, lost to failures."""
         n_links, n_s = self.lost.shape
         sent = n_links * n_s
@@ -179,7 +205,7 @@ def deliver(sc: Scenario, links: Links, control_t: np.ndarray, seed: int) -> Del
     """
     net: Network = sc.network if sc.network is not None else Network()
     n_c = control_t.size
-    h = float(control_t[1] - control_t[0]) if n_c > 1 else float(sc.sample_period)
+    h = float(control_t[1] - control_t[0]) if n_c > 1 else float(sc.sample_period or 1.0)  # (n_c = 1: unused)
     every = 1 if net.period is None else max(1, round(net.period / h))
     send_steps = np.arange(0, n_c, every)
     t_send = control_t[send_steps]
@@ -194,6 +220,7 @@ def deliver(sc: Scenario, links: Links, control_t: np.ndarray, seed: int) -> Del
             down[index[pair]] |= span
     lost = np.zeros((n_l, n_s), dtype=bool)
     arrival = np.full((n_l, n_s), np.inf)
+    available = np.full((n_l, n_s), n_c, dtype=np.int64)
     latest = np.full((n_l, n_c), -1, dtype=np.int64)
     ckeys = time_key(control_t)
     for l in range(n_l):
@@ -214,11 +241,12 @@ def deliver(sc: Scenario, links: Links, control_t: np.ndarray, seed: int) -> Del
         lost[l], arrival[l] = gone, arr
         ok = ~gone
         step = np.searchsorted(ckeys, time_key(arr[ok]), side="left")  # first instant at or after the arrival
+        available[l, ok] = step
         keep = step < n_c
         best = np.full(n_c, -1, dtype=np.int64)
         np.maximum.at(best, step[keep], send_steps[ok][keep])
         latest[l] = np.maximum.accumulate(best)
-    return Deliveries(control_t, send_steps, latest, lost, down, arrival)
+    return Deliveries(control_t, send_steps, latest, lost, down, arrival, available)
 
 
 def gilbert_elliott_states(u: np.ndarray, model: GilbertElliott) -> np.ndarray:
@@ -236,29 +264,120 @@ def gilbert_elliott_states(u: np.ndarray, model: GilbertElliott) -> np.ndarray:
     return bad
 
 
+# ------------------------------------------------------------------------------------ the channel set-up
+@dataclass(frozen=True)
+class Channels:
+    """The channel set-up of a run, written once for every user of the network (the coupled law of the
+    simulator, :class:`CoupledOverNetwork`, and of the runtime's agents,
+    :class:`vsform.runtime.agent.RobotLaw`; the leader-follower baseline,
+    :class:`vsform.sim.baselines.LeaderFollowerOverNetwork`): the directed links, what their channels
+    deliver (realised before the run, :func:`deliver`) and the timeout rule (:func:`coupling_in_use`).
+
+    Attributes
+    ----------
+    links : the directed links
+    deliveries : what each link's channel delivers, and when
+    timeout : ``network.timeout`` [s]
+    policy : ``network.on_timeout``
+    """
+
+    links: Links
+    deliveries: Deliveries
+    timeout: float
+    policy: TimeoutPolicy
+
+    @classmethod
+    def of(cls, sc: Scenario, links: Links, control_t: np.ndarray) -> Channels:
+        """The channels of ``links`` in scenario ``sc`` (a missing ``network`` is a perfect one)."""
+        net = sc.network if sc.network is not None else Network()
+        return cls(links, deliver(sc, links, control_t, sc.seed), float(net.timeout), net.on_timeout)
+
+    @property
+    def control_t(self) -> np.ndarray:
+        return self.deliveries.control_t
+
+    def age(self, k: int, sent: np.ndarray) -> np.ndarray:
+        """Age at instant ``k`` of messages sent at instants ``sent`` (-1: none) [s] (:func:`message_age`)."""
+        return message_age(self.deliveries.control_t, k, sent)
+
+    def fresh(self, k: int, sent: np.ndarray) -> np.ndarray:
+        """Whether messages sent at instants ``sent`` (-1: none) are at most ``timeout`` old at instant ``k``."""
+        return self.age(k, sent) <= self.timeout + _EPS
+
+    def in_use(self, k: int, active: np.ndarray, sent_here: np.ndarray,
+               sent_there: np.ndarray | None = None) -> np.ndarray:
+        """The timeout rule at instant ``k`` (:func:`coupling_in_use`), elementwise over any links.
+
+        Parameters
+        ----------
+        active : (M,) the links' edges are in the graph now
+        sent_here : (M,) send instant of the latest message held on each link (-1: none)
+        sent_there : (M,) send instant of the latest message the neighbour holds on the reverse link
+            (-1: none); None for links without a reverse (leader -> follower)
+        """
+        there = np.ones(np.shape(sent_here), dtype=bool) if sent_there is None else self.fresh(k, sent_there)
+        return coupling_in_use(self.policy, active, np.asarray(sent_here) >= 0, self.fresh(k, sent_here), there)
+
+
+@dataclass(frozen=True)
+class CoupledChannels:
+    """The coupled law's channels: both directions of every edge of every graph the run uses
+    (:func:`~vsform.build.topology_of`: the graph and its ``network.schedule``; link 2e is i -> j, link
+    2e + 1 is j -> i), with the coupling gains c~ of (18)-(20) of each link's edge.
+
+    Attributes
+    ----------
+    topology : the union of the graphs and which edges are in force at each control instant
+    channels : the links' channels and timeout rule
+    edge_of : (L,) the edge of each link
+    gains : (L, 3) (c~^x, c~^y, c~^theta) of each link's edge
+    """
+
+    topology: Topology
+    channels: Channels
+    edge_of: np.ndarray
+    gains: np.ndarray
+
+    @classmethod
+    def of(cls, sc: Scenario, system: System, control_t: np.ndarray) -> CoupledChannels:
+        g = system.graph
+        topo = topology_of(sc, g.edges, np.stack([g.ct_x, g.ct_y, g.ct_theta], axis=-1), control_t)
+        links = both_directions(topo.edges)
+        edge_of = np.arange(links.n_links) // 2
+        return cls(topo, Channels.of(sc, links, control_t), edge_of, topo.gains[edge_of])
+
+    @property
+    def links(self) -> Links:
+        return self.channels.links
+
+    def incoming(self, robot: int) -> np.ndarray:
+        """The links into ``robot`` (0-based), in link order (the order the coupled sums run in)."""
+        return np.flatnonzero(self.links.receiver == robot)
+
+    def active(self, k: int) -> np.ndarray:
+        """(L,) bool: whether each link's edge is in the graph at control instant ``k``."""
+        return self.topology.active[self.topology.mode[k]][self.edge_of]
+
+
 # -------------------------------------------------------------------------------------- the coupled law
 class CoupledOverNetwork:
     """The law (16) or (36) of each robot from its own measured error and its neighbours' messages.
 
-    A :data:`vsform.sim.sampled.ControlStep`: called at control instant k with the measured states
+    A :class:`vsform.sim.timeline.ControlLaw`: called at control instant k with the measured states
     (N, k) and the desired motion there, it returns the :class:`~vsform.core.closed_loop.Evaluation` of that
     instant (n_t = 1). Every robot's coupled sums come from :func:`vsform.core.law.coupled_sum_local`
     over the neighbours it uses under the timeout policy (see the module docstring).
     """
 
     def __init__(self, sc: Scenario, system: System, control_t: np.ndarray) -> None:
-        net: Network = sc.network if sc.network is not None else Network()
         self._system = system
-        g = system.graph
-        self._topo = topology_of(sc, g.edges, np.stack([g.ct_x, g.ct_y, g.ct_theta], axis=-1), control_t)
-        self._links = both_directions(self._topo.edges)
-        self._edge_of = np.arange(self._links.n_links) // 2
-        self._link_gain = self._topo.gains[self._edge_of]
-        self._deliveries = deliver(sc, self._links, control_t, sc.seed)
-        self._timeout = net.timeout
-        self._policy = net.on_timeout
+        self._coupled = coupled = CoupledChannels.of(sc, system, control_t)
+        self._links = coupled.links
+        self._link_gain = coupled.gains
+        self._deliveries = coupled.channels.deliveries
+        self._policy = coupled.channels.policy
         n, n_c = system.n_robots, control_t.size
-        self._incoming = [np.flatnonzero(self._links.receiver == i) for i in range(n)]
+        self._incoming = [coupled.incoming(i) for i in range(n)]
         self._c = np.stack([system.gains.c_x, system.gains.c_y, system.gains.c_theta], axis=-1)
         self._dynamic = system.law == "dynamic"
         self._err = np.full((n_c, n, 3), np.nan)
@@ -274,17 +393,16 @@ class CoupledOverNetwork:
         return self._deliveries
 
     def in_use(self, k: int) -> np.ndarray:
-        """(L,) bool: the links whose latest message robot ``receiver[l]`` uses at instant k."""
-        d = self._deliveries
-        src = d.latest[:, k]
+        """(L,) bool: the links whose latest message robot ``receiver[l]`` uses at instant k (the timeout
+        rule of :meth:`Channels.in_use`; a message sent at an instant its sender had no pose yet -- the
+        law not run -- is not a message)."""
+        src = self._deliveries.latest[:, k]
         have = src >= 0
         have[have] = self._computed[src[have]]
-        topo = self._topo.active[self._topo.mode[k]][self._edge_of]
-        fresh = have & (d.age(k) <= self._timeout + _EPS)
-        return coupling_in_use(self._policy, topo, have, fresh, fresh[np.arange(fresh.size) ^ 1])  # ^1: reverse link
+        sent = np.where(have, src, -1)
+        return self._coupled.channels.in_use(k, self._coupled.active(k), sent, sent[np.arange(sent.size) ^ 1])
 
     def __call__(self, k: int, t: float, measured: np.ndarray, desired: DesiredMotion) -> Evaluation:
-
         sysm, d = self._system, desired
         state = measured[None]
         err = tracking_error(state[..., :3], d.x, d.y, d.theta)  # (1, N, 3): what each robot computes of itself
@@ -302,8 +420,7 @@ class CoupledOverNetwork:
             ls = inc[use[inc]]
             sums[0, i] = coupled_sum_local(self._c[i], self._link_gain[ls], err[0, i], recv_err[ls])
         self._used += int(use.sum())
-        topo = self._topo.active[self._topo.mode[k]][self._edge_of]
-        self._possible += int(topo.sum())
+        self._possible += int(self._coupled.active(k).sum())
         age = self._deliveries.age(k)[use]
         self._age_sum += float(age.sum())
         self._age_n += int(age.size)
@@ -324,7 +441,7 @@ class CoupledOverNetwork:
         deriv = dynamic_unicycle(state, force, torque, sysm.mass, sysm.inertia)
         return Evaluation(d, err, rate, v_now, w_now, v_bar, omega_bar, force, torque, deriv)
 
-    def report(self) -> dict[str, Any]:
+    def report(self) -> dict[str, object]:
         """Network counts for ``Result.info['network']``: messages, losses, how much coupling was in use."""
         out = self._deliveries.report()
         out["coupling_in_use"] = self._used / self._possible if self._possible else float("nan")

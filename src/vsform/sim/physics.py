@@ -55,7 +55,7 @@ def import_mujoco() -> Any:
     if platform.system() == "Linux":
         os.environ.setdefault("MUJOCO_GL", "egl")
     try:
-        import mujoco
+        import mujoco  # the optional extra [physics], imported only when a MuJoCo plant is built
     except ImportError as exc:
         raise ScenarioError(
             f"plant: mujoco needs the MuJoCo physics engine: pip install 'vsform[physics]' ({exc})"

@@ -1,31 +1,31 @@
-"""The sampled-data closed loop: camera, controller, wheels and plant, on one timeline.
+"""The sampled-data closed loop: camera, controller, wheels and plant, on the one timeline.
 
-The law is the paper's, evaluated by :meth:`vsform.core.closed_loop.System.evaluate` on the *measured* poses
-every ``sample_period`` seconds; its output is held (zero-order hold) until the next command arrives.
-Between two events the plant's input is constant, so the ideal kinematic plant (10) is advanced by
-its exact solution (:func:`advance_kinematic`), the ideal dynamic plant (29) by the exact velocity and
-heading and a Gauss-Legendre quadrature of the position (:func:`advance_dynamic`), and the MuJoCo
-plant by its own fixed time step -- no adaptive solver steps over a hold.
+The law is the paper's, evaluated on the *measured* poses every ``sample_period`` seconds; its output
+is held (zero-order hold) until the next command arrives. Between two events the plant's input is
+constant, so the ideal kinematic plant (10) is advanced by its exact solution (:func:`advance_kinematic`),
+the ideal dynamic plant (29) by the exact velocity and heading and a Gauss-Legendre quadrature of the
+position (:func:`advance_dynamic`), and the MuJoCo plant by its own fixed time step -- no adaptive
+solver steps over a hold.
 
-Events at one instant are processed in this order: pose jumps (perturbations), camera frames taken,
-frames received, the control step, commands applied, the output sample (so an output sample shows the
-state just after a jump and the input held from that instant on). Randomness (noise, dropped frames,
-lost commands) comes from three streams spawned from the scenario's seed, so each is reproducible bit
-for bit and changing one (say the drop rate) leaves the others' draws unchanged.
+The events (perturbations, camera frames, control instants, the command queue, output samples) and
+their order at one instant are those of :class:`vsform.sim.timeline.Timeline`, which the runtime's
+world (:mod:`vsform.runtime.world`) runs too. This module supplies what is the simulator's own: the
+plants, the law (:class:`SystemLaw` for the whole formation, or the networked laws of
+:mod:`vsform.sim.network` and :mod:`vsform.sim.baselines`), the controller chain
+law -> [filters] -> :class:`~vsform.sim.timeline.Actuate` -> :class:`~vsform.sim.timeline.Link`
+(:func:`controller`), and the packing of the output samples into a :class:`~vsform.result.Result`.
 """
 
 from __future__ import annotations
 
-from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
-from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from vsform.build import build_system
 from vsform.config.profiles import RobotProfile
-from vsform.config.realistic import Actuation, Sensing
+from vsform.config.scenario import Scenario
 from vsform.core.closed_loop import Evaluation, System
 from vsform.core.formation import DesiredMotion, Formation
 from vsform.core.unicycle import advance_dynamic, advance_kinematic, dynamic_unicycle
@@ -35,14 +35,16 @@ from vsform.result import Result
 from vsform.sim.baselines import LeaderFollowerOverNetwork
 from vsform.sim.drive import WheelModel
 from vsform.sim.integrate import SolverOptions, integrate
-from vsform.sim.network import CoupledOverNetwork
+from vsform.sim.network import CoupledOverNetwork, uses_network
 from vsform.sim.physics import MujocoPlant
-from vsform.timebase import instants, output_grid, time_key
+from vsform.sim.timeline import Actuate, Chain, ControlLaw, LawStage, PlantModel, Stage, Timeline
+from vsform.timebase import output_grid
 
-if TYPE_CHECKING:
-    from vsform.config.scenario import Scenario
-    from vsform.result import Result
-    from vsform.sim.integrate import SolverOptions
+__all__ = [
+    "ControlStep", "DesiredTable", "IdealDynamicPlant", "IdealKinematicPlant", "MismatchedSystem", "PlantModel",
+    "Recording", "SystemLaw", "control_step", "controller", "make_plant", "networked_control", "pack_result",
+    "realistic_loop_needed", "robot_profiles", "simulate_realistic", "simulate_sampled", "true_mass_inertia",
+]
 
 
 def realistic_loop_needed(scenario: Scenario) -> bool:
@@ -83,33 +85,28 @@ class MismatchedSystem(System):
 
 
 def true_mass_inertia(scenario: Scenario, system: System) -> tuple[np.ndarray, np.ndarray]:
-    """The plant's true (m, J) per robot: ``plant.mass``/``inertia``, else the law's model values
-    (ideal plant) or the profiles' values (MuJoCo)."""
+    """The plant's true (m, J) of (29) per robot: ``plant.mass``/``inertia``, else the law's model values
+    (ideal plant) or the profiles' values (MuJoCo, where every robot has a profile)."""
     n = system.n_robots
-    out = []
-    for key, model in (("mass", system.mass), ("inertia", system.inertia)):
-        given = scenario.plant.per_robot(key, n)  # type: ignore[arg-type]
-        if given is not None:
-            out.append(np.asarray(given, dtype=float))
-        elif scenario.plant.type == "mujoco":
-            out.append(np.array([getattr(p, key) for p in robot_profiles(scenario)], dtype=float))
-        else:
-            out.append(np.asarray(model, dtype=float).copy())
-    return out[0], out[1]
+    mujoco = scenario.plant.type == "mujoco"
+    profiles = [p for p in robot_profiles(scenario) if p is not None]
+    given_m, given_j = scenario.plant.per_robot("mass", n), scenario.plant.per_robot("inertia", n)
+    if given_m is not None:
+        mass = np.asarray(given_m, dtype=float)
+    elif mujoco:
+        mass = np.array([p.mass for p in profiles], dtype=float)
+    else:
+        mass = np.asarray(system.mass, dtype=float).copy()
+    if given_j is not None:
+        inertia = np.asarray(given_j, dtype=float)
+    elif mujoco:
+        inertia = np.array([p.inertia for p in profiles], dtype=float)
+    else:
+        inertia = np.asarray(system.inertia, dtype=float).copy()
+    return mass, inertia
 
 
 # ----------------------------------------------------------------------------------------------- plants
-class PlantModel(Protocol):
-    """What the loop needs of a plant. States are (N, 3) kinematic or (N, 5) dynamic."""
-
-    def state(self) -> np.ndarray: ...
-    def velocity(self) -> np.ndarray: ...  # (N, 2) current (v, omega)
-    def applied(self) -> np.ndarray: ...  # (N, 2) input held now: (v, omega) or (F, tau)
-    def apply(self, body: np.ndarray, wheels: np.ndarray, mask: np.ndarray) -> None: ...
-    def advance(self, t0: float, t1: float) -> None: ...
-    def jump(self, robot: int, delta: tuple[float, float, float]) -> None: ...
-
-
 class IdealKinematicPlant:
     """The kinematic unicycle (10) driven by the held (v, omega)."""
 
@@ -201,7 +198,6 @@ def make_plant(scenario: Scenario, system: System) -> PlantModel:
     or MuJoCo (:mod:`vsform.sim.physics`)."""
     mass, inertia = true_mass_inertia(scenario, system)
     if scenario.plant.type == "mujoco":
-
         profiles = [p for p in robot_profiles(scenario) if p is not None]
         return MujocoPlant(profiles, system.initial_state, scenario.plant, system.law, mass, inertia)
     if system.law == "dynamic":
@@ -237,26 +233,73 @@ class DesiredTable:
                              dv=d.dv[j], domega=d.domega[j], place=d.place[j])
 
 
-ControlStep = Callable[[int, float, np.ndarray, DesiredMotion], Evaluation]
-"""The law at control instant ``k`` (time ``t``) from the measured states (N, k) and the desired motion
-there (n_t = 1): an :class:`~vsform.core.closed_loop.Evaluation` whose ``v``, ``omega`` (kinematic) or ``force``,
-``torque`` (dynamic) are the commands."""
+# -------------------------------------------------------------------------------------------- the law
+ControlStep = ControlLaw
+"""Old name of :class:`vsform.sim.timeline.ControlLaw` (the law the sampled loop runs at its instants)."""
 
 
-def control_step(scenario: Scenario, system: System, control_t: np.ndarray) -> ControlStep:
+class SystemLaw:
+    """The law (16) or (36) of the whole formation on the measured states of all robots at once
+    (:meth:`vsform.core.closed_loop.System.evaluate`): the controller of the paper's Section 5, a PC
+    that sees every robot."""
+
+    def __init__(self, system: System) -> None:
+        self._system = system
+
+    def __call__(self, k: int, t: float, measured: np.ndarray, desired: DesiredMotion) -> Evaluation:
+        return self._system.evaluate(np.array([t]), measured[None], desired)
+
+    def report(self) -> dict[str, object] | None:
+        return None
+
+
+def networked_control(scenario: Scenario, system: System, control_t: np.ndarray) -> ControlLaw:
+    """The law of a scenario with a ``network`` or a ``leader_follower`` baseline: the leader-follower
+    law over the links leader -> follower, else the coupled law (16)/(36) of each robot over its
+    channels. (Its 0.1 path, ``vsform.network.networked_control``, is kept for one release.)"""
+    if scenario.leader_follower is not None:
+        return LeaderFollowerOverNetwork(scenario, system, control_t)
+    return CoupledOverNetwork(scenario, system, control_t)
+
+
+def control_step(scenario: Scenario, system: System, control_t: np.ndarray) -> ControlLaw:
     """The law the sampled loop runs at its control instants ``control_t``.
 
-    Hook for :mod:`vsform.sim.network`: a scenario with a ``network`` (or a ``leader_follower`` baseline)
-    gets :class:`vsform.sim.network.CoupledOverNetwork` (or the leader-follower law), in which each robot evaluates the law from its own
-    measured state and the messages its neighbours' channels delivered; otherwise
-    :meth:`System.evaluate` on the measured states of all robots.
+    A scenario with a ``leader_follower`` baseline gets :class:`vsform.sim.baselines.LeaderFollowerOverNetwork`,
+    one with a ``network`` :class:`vsform.sim.network.CoupledOverNetwork` (each robot evaluates the law
+    from its own measured state and the messages its neighbours' channels delivered); otherwise
+    :class:`SystemLaw` on the measured states of all robots.
     """
+    if uses_network(scenario):
+        return networked_control(scenario, system, control_t)
+    return SystemLaw(system)
 
-    if scenario.leader_follower is not None:  # the leader-follower law over the links leader -> follower
-        return LeaderFollowerOverNetwork(scenario, system, control_t)
-    if scenario.network is not None:
-        return CoupledOverNetwork(scenario, system, control_t)
-    return lambda k, t, measured, desired: system.evaluate(np.array([t]), measured[None], desired)
+
+def controller(scenario: Scenario, system: System, timeline: Timeline, law: ControlLaw,
+               filters: Sequence[Stage] = ()) -> Chain:
+    """The simulator's controller chain: ``law`` (on the desired motion (12)-(13) at the instants),
+    then ``filters`` (e.g. a safety filter, acting on the law's body inputs), then the robots' wheels
+    (:class:`~vsform.sim.timeline.Actuate`) and the actuation link (:class:`~vsform.sim.timeline.Link`)."""
+    desired = DesiredTable(system.formation, timeline.control_t)
+    wheels = WheelModel.from_profiles(robot_profiles(scenario))
+    return Chain([LawStage(law, desired.at, system.law), *filters,
+                  Actuate(wheels, timeline.actuation, system.law), timeline.link])
+
+
+class Recording:
+    """The simulator's output: the samples stored in arrays (n_t, N, k); a non-finite state raises."""
+
+    def __init__(self, n_t: int, n: int, k: int) -> None:
+        self.state = np.empty((n_t, n, k))
+        self.velocity = np.empty((n_t, n, 2))
+        self.applied = np.empty((n_t, n, 2))
+
+    def sample(self, index: int, t: float, state: np.ndarray, velocity: np.ndarray, applied: np.ndarray) -> None:
+        self.state[index], self.velocity[index], self.applied[index] = state, velocity, applied
+
+    def diverged(self, t: float, robot: int) -> None:
+        raise SimulationError(f"the simulation diverged: the state of robot {robot} is not finite at "
+                              f"t = {t:g} s", time=t, robot=robot)
 
 
 def simulate_realistic(
@@ -280,9 +323,8 @@ def simulate_realistic(
     if options is None:
         ig = scenario.integrator
         options = SolverOptions(ig.method, ig.rtol, ig.atol, ig.max_step)
-    if "compiled" in {f.name for f in fields(options)}:
-        # the compiled closed loop (vsform.engine) integrates the matched model; the plant here is not
-        options = replace(options, compiled=False)
+    # the compiled closed loop (vsform.engine) integrates the matched model; the plant here is not
+    options = replace(options, compiled=False)
     grid = output_grid(scenario.duration, scenario.output_step)
     states, stats = integrate(msys, grid, scenario.duration, options, progress)
     info = {"loop": "continuous", "plant": "ideal", "plant_mass": mass.tolist(), "plant_inertia": inertia.tolist(),
@@ -291,15 +333,22 @@ def simulate_realistic(
 
 
 def simulate_sampled(
-    scenario: Scenario, *, progress: Callable[[float, float], None] | None = None
+    scenario: Scenario, *, progress: Callable[[float, float], None] | None = None, filters: Sequence[Stage] = ()
 ) -> Result:
-    """The sampled-data closed loop: camera frames, the law every ``sample_period``, zero-order hold,
-    wheel limits and quantisation, link latency and loss, on the ideal or the MuJoCo plant.
+    """The sampled-data closed loop: camera frames, the law (16)/(36) every ``sample_period``, zero-order
+    hold, wheel limits and quantisation, link latency and loss, on the ideal plant (10)/(29) or MuJoCo,
+    on the :class:`~vsform.sim.timeline.Timeline`.
+
+    Parameters
+    ----------
+    scenario : a scenario with a ``sample_period``
+    progress : called as ``progress(t, duration)`` about 100 times
+    filters : stages between the law and the wheels (:func:`controller`), e.g. a safety filter
 
     Returns
     -------
     Result
-        On the output grid: the *true* poses and errors; ``velocity`` the robots' actual (v, omega)
+        On the output grid: the *true* poses and errors (14); ``velocity`` the robots' actual (v, omega)
         (held input of (10); velocity state of (29) or of the MuJoCo body); ``force`` the (F, tau)
         actually applied (dynamic law). ``info`` counts frames, drops, commands, losses, saturations.
 
@@ -308,107 +357,21 @@ def simulate_sampled(
     SimulationError
         If the state becomes non-finite or a desired speed vanishes.
     """
-
     system = build_system(scenario)
-    n, k = system.n_robots, system.state_size
-    h = float(scenario.sample_period)  # type: ignore[arg-type]
-    duration = scenario.duration
-    sensing = scenario.sensing if scenario.sensing is not None else Sensing.model_validate({})
-    actuation = scenario.actuation if scenario.actuation is not None else Actuation.model_validate({})
-    wheels = WheelModel.from_profiles(robot_profiles(scenario))
     plant = make_plant(scenario, system)
-    rng_noise, rng_drop, rng_loss = (np.random.default_rng(s) for s in np.random.SeedSequence(scenario.seed).spawn(3))
-    noise_scale = np.array([sensing.position_std, sensing.position_std, sensing.heading_std])
-
-    control_t = instants(h, duration)
-    frame_t = instants(sensing.period if sensing.period is not None else h, duration)
-    grid = output_grid(duration, scenario.output_step)
-    jumps = list(system.jumps)
-    candidates = [control_t, frame_t, grid, [j.time for j in jumps], [0.0, duration],
-                  frame_t + sensing.latency, control_t + actuation.latency]
-    bps = np.unique(time_key(np.concatenate([np.asarray(c, dtype=float) for c in candidates])))
-    bps = bps[bps <= time_key(duration)]
-    n_bp = bps.size
-
-    def where(times: np.ndarray) -> np.ndarray:
-        keys = time_key(times)
-        idx = np.searchsorted(bps, keys)
-        return np.where((idx < n_bp) & (bps[np.minimum(idx, n_bp - 1)] == keys), idx, n_bp)  # n_bp: never
-
-    control_bp, frame_bp, grid_bp = where(control_t), where(frame_t), where(grid)
-    frame_arrival_bp = where(frame_t + sensing.latency)
-    command_arrival_bp = where(control_t + actuation.latency)
-    jump_bp = where(np.array([j.time for j in jumps], dtype=float))
-    desired = DesiredTable(system.formation, control_t)
-    control = control_step(scenario, system, control_t)
-
-    measured = np.zeros((n, k))
-    seen = np.zeros(n, dtype=bool)
-    frames: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
-    commands: deque[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = deque()
-    out_state = np.empty((grid.size, n, k))
-    out_vel = np.empty((grid.size, n, 2))
-    out_input = np.empty((grid.size, n, 2))
-    counts = {"frames": 0, "frames_dropped": 0, "commands": 0, "commands_lost": 0, "commands_saturated": 0}
-    jp = fp = cp = op = 0
-    report_every = max(1, n_bp // 100)
-    for b in range(n_bp):
-        t = float(bps[b])
-        while jp < len(jumps) and jump_bp[jp] == b:
-            plant.jump(jumps[jp].robot, jumps[jp].delta)
-            jp += 1
-        while fp < frame_t.size and frame_bp[fp] == b:
-            meas = plant.state()
-            meas[:, :3] += rng_noise.standard_normal((n, 3)) * noise_scale
-            ok = rng_drop.random(n) >= sensing.drop
-            counts["frames"] += n
-            counts["frames_dropped"] += int(n - ok.sum())
-            frames.append((int(frame_arrival_bp[fp]), meas, ok))
-            fp += 1
-        while frames and frames[0][0] == b:
-            _, meas, ok = frames.popleft()
-            measured[ok] = meas[ok]
-            seen |= ok
-        if cp < control_t.size and control_bp[cp] == b:
-            if seen.all():
-                ev = control(cp, t, measured, desired.at(cp))
-                if system.law == "kinematic":
-                    wheel_cmd, body_cmd, sat = wheels.velocity_command(
-                        ev.v[0], ev.omega[0], actuation.saturation, actuation.quantise)
-                else:
-                    wheel_cmd, body_cmd, sat = wheels.force_command(
-                        ev.force[0], ev.torque[0], actuation.saturation)  # type: ignore[index]
-            else:  # the controller waits for a pose of every robot: wheels at rest / no force
-                wheel_cmd, body_cmd, sat = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n, dtype=bool)
-            sent = rng_loss.random(n) >= actuation.loss
-            counts["commands"] += n
-            counts["commands_lost"] += int(n - sent.sum())
-            counts["commands_saturated"] += int(sat.sum())
-            commands.append((int(command_arrival_bp[cp]), wheel_cmd, body_cmd, sent))
-            cp += 1
-        while commands and commands[0][0] == b:
-            _, wheel_cmd, body_cmd, sent = commands.popleft()
-            plant.apply(body_cmd, wheel_cmd, sent)
-        if op < grid.size and grid_bp[op] == b:
-            s = plant.state()
-            if not np.all(np.isfinite(s)):
-                bad = int(np.argwhere(~np.all(np.isfinite(s), axis=-1))[0][0])
-                raise SimulationError(f"the simulation diverged: the state of robot {bad + 1} is not finite at "
-                                      f"t = {t:g} s", time=t, robot=bad + 1)
-            out_state[op], out_vel[op], out_input[op] = s, plant.velocity(), plant.applied()
-            op += 1
-        if progress is not None and b % report_every == 0:
-            progress(t, duration)
-        if b + 1 < n_bp:
-            plant.advance(t, float(bps[b + 1]))
-    if progress is not None:
-        progress(duration, duration)
-    info = {"loop": "sampled", "plant": scenario.plant.type, "sample_period": h, **counts}
+    timeline = Timeline(scenario, system, plant)
+    law = control_step(scenario, system, timeline.control_t)
+    out = Recording(timeline.grid.size, system.n_robots, system.state_size)
+    timeline.run(controller(scenario, system, timeline, law, filters), out, progress=progress)
+    info: dict[str, object] = {"loop": "sampled", "plant": scenario.plant.type,
+                               "sample_period": float(scenario.sample_period),  # type: ignore[arg-type]
+                               **timeline.counts}
     if isinstance(plant, IdealDynamicPlant):
         info["wheel_speed_limited"] = plant.speed_limited
-    if hasattr(control, "report"):  # the network's counts (vsform.sim.network)
-        info["network"] = control.report()
-    return pack_result(system, grid, out_state, out_vel, out_input, scenario.to_dict(), info)
+    report = law.report()
+    if report is not None:  # the network's counts (vsform.sim.network)
+        info["network"] = report
+    return pack_result(system, timeline.grid, out.state, out.velocity, out.applied, scenario.to_dict(), info)
 
 
 def pack_result(

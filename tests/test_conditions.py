@@ -1,11 +1,37 @@
+import math
+import tracemalloc
+
 import numpy as np
 import pytest
 from conftest import triangle, triangle_dict
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.ndimage import maximum_filter1d
 
 from vsform import paper
+from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
-from vsform.core.conditions import persistence_of_excitation
+from vsform.core.closed_loop import System
+from vsform.core.conditions import (
+    _connected,
+    _desired_numbers,
+    check_system,
+    eigenvalue_bounds,
+    excitation_level,
+    exp_text,
+    gershgorin_bounds,
+    log_product,
+    persistence_of_excitation,
+    smallest_eigenvalue,
+)
+from vsform.core.formation import Formation, Shape
+from vsform.core.graph import Graph
+from vsform.core.law import DynamicGains, GainMatrices, TrackingGains
+from vsform.core.reference import UnicycleReference
 from vsform.sim.check import check
+from vsform.timebase import output_grid
+
+PE = "col(omega_di) persistently exciting (Def. 2.2)"
 
 
 def test_paper_cases_satisfy_theorems():
@@ -84,8 +110,8 @@ def test_pe_windows_against_brute_force(rng):
         T, mu = persistence_of_excitation(t, omega, to_end=to_end)
         w = int(round(T / 0.05))
         starts = range(t.size) if to_end else range(t.size - w)
-        assert mu == min(prod[k : k + w + 1].max() for k in starts)
-    assert persistence_of_excitation(t, omega)[1] <= prod[-1]
+        assert mu == pytest.approx(min(prod[k : k + w + 1].max() for k in starts), rel=1e-13)
+    assert persistence_of_excitation(t, omega)[1] <= prod[-1] * (1 + 1e-13)
 
 
 def test_bounds_rows_match_closed_forms():
@@ -116,3 +142,228 @@ def test_a_centre_that_stands_still_is_a_violated_condition_not_a_crash():
     assert not rep.ok and len(rep.conditions) == 1
     (c,) = rep.conditions
     assert c.name == "v_di(t) nonzero and bounded" and not c.holds and "stops at t = 0 s" in c.detail
+
+
+# ----------------------------------------------------------------------------------------------------
+# Issue 18: the check at swarm scale (no underflow, N-independent verdicts, sparse eigenvalues, blocks)
+# ----------------------------------------------------------------------------------------------------
+
+
+class _Places(Shape):
+    """Constant places from one (N, 2) array (a Shape without 2N expressions, for N = 10^5)."""
+
+    def __init__(self, xy: np.ndarray) -> None:
+        self.funcs = []
+        self.n_robots = len(xy)
+        self.is_constant = True
+        self._const = np.zeros((4, self.n_robots, 2))
+        self._const[0] = xy
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return np.broadcast_to(self._const[:, None], (4, t.size, self.n_robots, 2))
+
+
+class _BareFormation(Formation):
+    """A Formation without the heading table that Formation.__init__ starts (the check does not use it)."""
+
+    def __init__(self, reference: UnicycleReference, shape: Shape) -> None:
+        self.reference, self.shape, self.n_robots, self.min_speed = reference, shape, shape.n_robots, 1e-9
+
+
+def _ring(n: int, *, place=(0.7, -0.4), omega="0.2*sin(t) + 0.05", c=(1.5, 3.0, 2.0), ct=(1.0, 2.0, 0.5),
+          c_x: np.ndarray | None = None) -> System:
+    """N robots on a ring graph, all at the same place behind one unicycle VC: every robot sees the same
+    omega_d(t). Built from arrays, as build_system would build it from a scenario."""
+    k = np.arange(n)
+    edges = np.sort(np.stack([k, (k + 1) % n], axis=1), axis=1) if n >= 3 else np.zeros((0, 2), np.int64)
+    graph = Graph(n, edges, *(np.full(len(edges), g) for g in ct))
+    gains = TrackingGains(np.full(n, c[0]) if c_x is None else c_x, np.full(n, c[1]), np.full(n, c[2]))
+    formation = _BareFormation(UnicycleReference(1.0, omega, (0.0, 0.0, 0.0)), _Places(np.tile(place, (n, 1))))
+    return System(formation=formation, graph=graph, gains=gains, dynamic_gains=DynamicGains(*(np.ones(n),) * 3),
+                  matrices=GainMatrices.build(gains, graph), law="kinematic", mass=np.ones(n), inertia=np.ones(n),
+                  initial_state=np.zeros((n, 3)), jumps=(), names=tuple(f"r{i}" for i in range(n)))
+
+
+def _by_name(rep) -> dict:
+    return {c.name: c for c in rep.conditions}
+
+
+def test_ring_system_matches_the_scenario_path():
+    """The array-built ring is what a scenario of 3 robots at one place gives through vsform.check."""
+    d = {"name": "same", "duration": 20.0, "output_step": 0.1, "law": "kinematic",
+         "reference": {"type": "unicycle", "v": 1.0, "omega": "0.2*sin(t) + 0.05", "start": [0, 0, 0]},
+         "defaults": {"gains": {"c_x": 1.5, "c_y": 3.0, "c_theta": 2.0}},
+         "robots": [{"pose": [0.1 * i, 0.0, 0.0], "place": [0.7, -0.4]} for i in range(3)],
+         "graph": {"topology": "ring", "coupling": {"ct_x": 1.0, "ct_y": 2.0, "ct_theta": 0.5}}}
+    want = check(scenario_from_dict(d, "t")).to_dict()
+    got = check_system(_ring(3), output_grid(20.0, 0.1)).to_dict()
+    assert [(c["name"], c["holds"], c["values"]) for c in got["conditions"]] == \
+        [(c["name"], c["holds"], c["values"]) for c in want["conditions"]]
+
+
+def test_pe_verdict_does_not_depend_on_n():
+    """Issue 18: N = 10^3 robots that all see omega_d = 0.2 sin t + 0.05 got mu = 0 (prod underflowed) and a
+    false VIOLATED. Now the verdict and the geometric mean are those of N = 3, for N up to 10^5, in memory
+    that does not grow with N n_t."""
+    t = output_grid(20.0, 0.1)
+    ref = _by_name(check_system(_ring(3), t))[PE]
+    for n in (3, 1000, 100_000):
+        system = _ring(n)
+        tracemalloc.start()
+        rep = check_system(system, t)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        assert rep.ok, rep.text()
+        pe = _by_name(rep)[PE]
+        assert pe.values["geometric_mean"] == pytest.approx(ref.values["geometric_mean"], rel=1e-12)
+        assert pe.values["log_mu"] == pytest.approx(n * math.log(ref.values["geometric_mean"]), rel=1e-12)
+        assert pe.values["T"] == ref.values["T"] and pe.values["n_robots"] == n
+        assert "Def. 2.2 read as prod_i |omega_di(s)| >= mu" in pe.detail and "N-th root" in pe.detail
+        if n == 100_000:
+            assert pe.values["mu"] == 0.0  # the float: 0.2^(10^5) is below the smallest double
+            assert "mu = " + exp_text(pe.values["log_mu"]) in pe.detail and "e-" in exp_text(pe.values["log_mu"])
+            assert peak < 64 * 2**20, f"{peak / 2**20:.0f} MiB traced"  # one (n_t, N) float64 is 153 MiB
+        for name in ("C^x positive definite", "I + C^y positive definite", "C^theta positive definite"):
+            assert _by_name(rep)[name].values["exact"]  # equal gains: the certified bound is the eigenvalue
+        assert _by_name(rep)["C^x positive definite"].values["min_eigenvalue"] == 1.5
+
+
+def test_straight_line_is_not_pe_for_any_n():
+    t = output_grid(10.0, 0.1)
+    for n in (3, 100_000):
+        pe = _by_name(check_system(_ring(n, omega=0.0), t))[PE]
+        assert not pe.holds and pe.values["log_mu"] == -math.inf and pe.values["geometric_mean"] == 0.0
+        assert "straight-line" in pe.detail
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(n_t=st.integers(3, 60), n=st.integers(1, 6), seed=st.integers(0, 2**32 - 1),
+       zeros=st.floats(0.0, 0.5), to_end=st.booleans())
+def test_log_space_equals_the_direct_product(n_t, n, seed, zeros, to_end):
+    """Where prod_i |omega_di| does not underflow, the log-space estimate is the pre-issue-18 direct one:
+    the same T, and mu to rounding."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 10.0, n_t)
+    omega = rng.uniform(-2.0, 2.0, (n_t, n)) * (rng.uniform(size=(n_t, n)) >= zeros)
+    T, mu = persistence_of_excitation(t, omega, to_end=to_end)
+    T_old, mu_old, ladder = _direct_pe(t, omega, to_end)
+    if T_old != T and not (math.isnan(T) and math.isnan(T_old)):
+        # only a tie with the 90 % threshold, to rounding, may pick another rung
+        top = max(m for _, m in ladder)
+        assert any(abs(m - 0.9 * top) <= 1e-12 * top for _, m in ladder)
+        return
+    assert mu == pytest.approx(mu_old, rel=1e-12, abs=0.0)
+    T2, log_mu = excitation_level(t, log_product(omega), to_end=to_end)
+    assert (T2, math.exp(log_mu)) == (T, mu)
+
+
+def _direct_pe(t, omega, to_end):
+    """The estimate as it was before issue 18, on the product itself (reference for the test above)."""
+    prod = np.prod(np.abs(omega), axis=1)
+    dt = float(np.median(np.diff(t)))
+    span = t[-1] - t[0]
+    ladder = []
+    for T in np.geomspace(max(dt, span / 1000), max(dt, span / 2), 24):
+        w = max(1, int(round(T / dt)))
+        if w >= prod.size:
+            break
+        fwd = maximum_filter1d(prod, size=w + 1, origin=-((w + 1) // 2), mode="constant", cval=0.0)
+        ladder.append((float(T), float((fwd if to_end else fwd[: prod.size - w]).min())))
+    if not ladder:
+        return float("nan"), 0.0, ladder
+    top = max(m for _, m in ladder)
+    return (*next((T, m) for T, m in ladder if m >= 0.9 * top), ladder)
+
+
+@st.composite
+def _weighted_graphs(draw, negative: bool):
+    n = draw(st.integers(1, 10))
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    edges = draw(st.lists(st.sampled_from(pairs), unique=True, max_size=len(pairs))) if pairs else []
+    lo = -1.5 if negative else 0.0
+    w = draw(st.lists(st.floats(lo, 3.0), min_size=len(edges), max_size=len(edges)))
+    c = draw(st.lists(st.floats(-2.0, 3.0), min_size=n, max_size=n))
+    return Graph.from_edges(n, edges, w, w, w), np.array(c)
+
+
+@settings(max_examples=150, deadline=None)
+@given(gc=st.one_of(_weighted_graphs(False), _weighted_graphs(True)))
+def test_eigenvalue_bounds_bracket_lambda_min(gc):
+    """min c_i <= lambda_min(diag(c) + L) for nonnegative weights (L is PSD), Gershgorin's bound with
+    negative ones, and the upper bound above it; the sparse solve gives lambda_min."""
+    graph, c = gc
+    C = graph.gain_matrix(c, "x")
+    lam = float(np.linalg.eigvalsh(C.toarray()).min())  # the test's reference only: N <= 10
+    tol = 1e-9 * (1.0 + np.abs(C.toarray()).max())
+    b = eigenvalue_bounds(c, graph.edges, graph.ct_x)
+    assert b.lower <= lam + tol and lam <= b.upper + tol
+    if b.nonnegative_weights:
+        assert b.lower == c.min()
+    g = gershgorin_bounds(C)
+    assert g.lower <= lam + tol and lam <= g.upper + tol
+    assert smallest_eigenvalue(C, b) == pytest.approx(lam, abs=tol)
+
+
+def test_definiteness_at_scale_from_the_certified_bound():
+    """Unequal gains, N = 10^5: by default the certified bound (no eigensolve) decides; on request, and
+    for small N, the exact value, inside the bounds."""
+    n = 100_000
+    c_x = 1.0 + 0.5 * (np.arange(n) % 7) / 6.0
+    t = output_grid(2.0, 0.5)
+    cx = _by_name(check_system(_ring(n, c_x=c_x), t))["C^x positive definite"]
+    assert cx.holds and not cx.values["exact"] and cx.values["min_eigenvalue"] is None
+    assert cx.values["lower_bound"] == 1.0 and "certified" in cx.detail
+    small = _by_name(check_system(_ring(300, c_x=c_x[:300]), t))["C^x positive definite"]
+    dense = float(np.linalg.eigvalsh(_ring(300, c_x=c_x[:300]).matrices.C_x.toarray()).min())
+    assert small.values["exact"] and small.values["min_eigenvalue"] == pytest.approx(dense, rel=1e-12)
+    assert small.values["lower_bound"] <= small.values["min_eigenvalue"] <= small.values["upper_bound"]
+    asked = _by_name(check_system(_ring(300, c_x=c_x[:300]), t, exact_eigenvalues=False))["C^x positive definite"]
+    assert asked.values["min_eigenvalue"] is None and asked.holds
+
+
+def test_bounds_that_leave_the_sign_open_are_resolved_exactly():
+    """c^x = (-0.1, 5) with a coupling of 10: C^x = [[9.9, -10], [-10, 15]] is positive definite although
+    one gain is negative; min c_i = -0.1 < 0 < upper bound, so the check solves for lambda_min."""
+    g = Graph.from_edges(2, [(0, 1)], 10.0, 1.0, 1.0)
+    b = eigenvalue_bounds(np.array([-0.1, 5.0]), g.edges, g.ct_x)
+    assert b.lower < 0 < b.upper
+    C = g.gain_matrix(np.array([-0.1, 5.0]), "x")
+    assert smallest_eigenvalue(C, b) == pytest.approx(12.45 - math.sqrt(2.55**2 + 100.0), rel=1e-12)
+    assert smallest_eigenvalue(C, b) > 0
+
+
+def test_blocks_do_not_change_the_numbers():
+    """The desired motion reduced in blocks of 7 robot-samples gives what one block and what
+    Formation.desired give (time-varying place: the general path)."""
+    d = triangle_dict("dynamic", duration=12.0)
+    d["robots"][0]["place"] = ["-1.5 + 0.3*sin(0.4*t)", "-0.8"]
+    system = build_system(scenario_from_dict(d, "t"))
+    t = output_grid(12.0, 0.05)
+    calls = []
+    a = _desired_numbers(system.formation, t, block=7, progress=lambda k, n: calls.append((k, n)))
+    b = _desired_numbers(system.formation, t)
+    want = system.formation.desired(t)
+    assert calls[-1] == (t.size, t.size) and len(calls) == math.ceil(t.size / 2)  # 7 // 3 robots: 2 samples
+    for x in (a, b):
+        assert x.v_min == want.v.min() and x.v_max == want.v.max()
+        assert x.v_argmin == tuple(int(q) for q in np.unravel_index(np.argmin(want.v), want.v.shape))
+        assert x.max_omega == np.abs(want.omega).max() and x.max_domega == np.abs(want.domega).max()
+        assert x.max_place == np.linalg.norm(want.place, axis=-1).max()
+        np.testing.assert_allclose(x.log_prod, log_product(want.omega), rtol=1e-14)
+
+
+@settings(max_examples=60, deadline=None)
+@given(gc=_weighted_graphs(False))
+def test_connectivity_matches_the_graph(gc):
+    graph, _ = gc
+    assert _connected(graph) == graph.is_connected()
+
+
+def test_exp_text_formats_what_a_float_cannot_hold():
+    for x in (1.805e-77, 0.002093, 4.789e-29, 123.456, 1e-300):
+        assert exp_text(math.log(x)) == f"{x:.4g}"
+    assert exp_text(-100_000 * math.log(10.0)) == "1e-100000"
+    assert exp_text(math.log(9.99996) - 5000 * math.log(10.0)) == "1e-4999"
+    assert exp_text(math.log(3.2) - 76543 * math.log(10.0)) == "3.2e-76543"
+    assert exp_text(-math.inf) == "0"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from vsform.build import build_system
@@ -11,11 +13,16 @@ from vsform.errors import SimulationError
 from vsform.timebase import output_grid
 
 
-def check(scenario: Scenario, n_samples: int | None = None) -> CheckReport:
+def check(scenario: Scenario, n_samples: int | None = None, *, exact_eigenvalues: bool | None = None,
+          progress: Callable[[int, int], None] | None = None) -> CheckReport:
     """Check the conditions of Theorem 3.1 (kinematic) or 3.2 (dynamic) for a scenario.
 
     The time-dependent conditions (v_di nonzero and bounded, omega_d persistently exciting) are
-    evaluated on the desired motion over [0, duration] on the output grid (or ``n_samples`` points).
+    evaluated on the desired motion over [0, duration] on the output grid (or ``n_samples`` points),
+    sampled in blocks (memory O(N + n_t) however many robots). ``exact_eigenvalues`` and ``progress``:
+    see :func:`vsform.core.conditions.check_system` (by default the smallest eigenvalues of (18)-(20)
+    are exact up to :data:`~vsform.core.conditions.EXACT_EIGENVALUE_MAX_N` robots, certified bounds
+    beyond).
     """
     try:
         system = build_system(scenario)
@@ -41,4 +48,4 @@ def check(scenario: Scenario, n_samples: int | None = None) -> CheckReport:
             "the theorems assume neighbours' errors are exchanged instantly; with delayed or lost messages "
             "(network:) the closed loop is a delay system they do not cover (docs/network.md)",
             {"network": True}, informational=True))
-    return check_system(system, t, notes)
+    return check_system(system, t, notes, exact_eigenvalues=exact_eigenvalues, progress=progress)

@@ -1,4 +1,6 @@
-"""The command line: run | check | plot | animate | new, exit codes 0/1/2, atomic outputs, malformed files."""
+"""The command line: run | check | plot | animate | new, exit codes 0/1/2, atomic outputs, malformed files.
+
+(The first hour of a new user -- outcomes, --force, messages, formats -- is tests/test_first_hour.py.)"""
 
 from __future__ import annotations
 
@@ -110,7 +112,11 @@ def test_subprocess_exit_codes_1_and_2(tmp_path, small):
     assert r.returncode == 1, r.stderr
     assert re.search(r"robot \d+ is not finite at t = [\d.]+ s", r.stderr), r.stderr
     assert "Traceback" not in r.stderr
-    assert not (tmp_path / "bad").exists() and leftovers(tmp_path) == []
+    # the failure is written down, not hidden: summary.json (marked) and scenario.yaml, no result
+    assert sorted(p.name for p in (tmp_path / "bad").iterdir()) == ["scenario.yaml", "summary.json"]
+    summary = json.loads((tmp_path / "bad" / "summary.json").read_text())
+    assert (summary["outcome"], summary["complete"], summary["exit_code"]) == ("solver_failed", False, 1)
+    assert leftovers(tmp_path) == []
     r = vsform("--debug", "check", ROOT / "tests" / "malformed" / "law-typo.yaml", cwd=tmp_path)
     assert r.returncode != 0 and "Traceback" in r.stderr and "ScenarioError" in r.stderr
     r = vsform("paper", "--help", cwd=tmp_path)
@@ -203,7 +209,9 @@ def test_existing_output_needs_force(tmp_path, small):
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
     res = invoke("run", small, "--out", out, "--force", "--no-figures")
     assert res.exit_code == 0, res.output
-    assert not (out / "keep.txt").exists() and (out / "result.nc").exists()
+    # --force replaces what a run writes and keeps the rest (a re-run never deletes a file it did not write)
+    assert (out / "keep.txt").read_text() == "mine" and (out / "result.nc").exists()
+    assert "kept 1 file(s)" in res.output and "keep.txt" in res.output
     empty = tmp_path / "empty"
     empty.mkdir()
     assert invoke("run", small, "--out", empty, "--no-figures").exit_code == 0
@@ -264,8 +272,9 @@ def test_progress_bar_only_for_runs_longer_than_the_delay():
 def test_run_warns_when_a_condition_is_violated(tmp_path, small):
     res = invoke("run", small, "--out", tmp_path / "o", "--no-figures", "--set", "robots[1].gains.c_theta=-0.2",
                  "--set", "duration=1", "--set", "perturbations=[]")
-    assert res.exit_code == 0
+    assert res.exit_code == 1  # written, but not covered by the theorem
     assert "warning: Theorem 3.1 conditions violated: c^theta_i > 0" in res.output
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["outcome"] == "conditions_violated"
 
 
 # --- vsform check ---------------------------------------------------------------------------------------------
@@ -416,7 +425,8 @@ def test_check_and_run_exit_1_quickly_when_a_desired_speed_vanishes(tmp_path, sm
         res = invoke(*args, "--set", 'reference={type: path, x: "3*sin(0.2*t)", y: "0"}', "--set", "duration=20")
         assert res.exit_code == 1, res.output
         assert "passes through zero" in res.output
-    assert not (tmp_path / "o").exists()
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["outcome"] == "solver_failed"
+    assert not (tmp_path / "o" / "result.nc").exists()
 
 
 def test_user_mistakes_on_names_and_paths_exit_2_with_a_plain_message(small, tmp_path):

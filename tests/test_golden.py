@@ -11,6 +11,11 @@ trajectory.csv and index.csv of every case, and the numbers and verdicts of find
 experiment-epuck/experiment.json and mismatch.json. Long runs are compared at every k-th sample
 (at most ~2000 samples, and the last), the samples listed in each golden file.
 
+The formats of findings.json, summary.json and the CSV files changed after the recording (issue 12);
+tests/golden/record.py reads them back to the recording's numbers (see its docstring), and this test
+also checks what was added: every scenario's run is an honest success (outcome "ok", exit 0, errors
+far below the divergence bound), and findings.json's summary agrees with its verdicts.
+
 REGENERATE only when a change of results is intended, and say in the commit which results change
 and why (a refactoring must never need it)::
 
@@ -122,6 +127,11 @@ def test_scenario_matches_golden(rel: str, tmp_path: Path) -> None:
     assert_arrays(got["saved_arrays"], entry["file"], f"{rel} (vsform run: result.nc)", rtol, atol)
     assert got["check"] == entry["check"], f"{rel}: vsform.check verdicts differ"
     assert_document(got["summary"], entry["summary"], f"{rel} (vsform run: summary.json)", rtol, atol, exempt)
+    # added after the recording (issue 12): every shipped scenario is an honest success
+    outcome = got["outcome"]
+    assert (outcome["outcome"], outcome["complete"], outcome["exit_code"]) == ("ok", True, 0), (rel, outcome)
+    d = outcome["divergence"]
+    assert d["max_position_error_m"] < 0.25 * d["scale_m"] < d["bound_m"], (rel, d)
 
 
 @pytest.mark.skipif(MANIFEST.get("paper") is None, reason="no golden of `vsform paper` recorded")
@@ -139,3 +149,10 @@ def test_paper_matches_golden(tmp_path: Path) -> None:
     for key, doc in entry["documents"].items():
         rtol, atol, exempt = _tol(doc)
         assert_document(got["documents"][key], doc, f"vsform paper: {doc['file']}", rtol, atol, exempt)
+    # findings.json's layout since issue 12: its summary agrees with the verdicts compared above
+    found = got["raw"]["findings"]
+    assert found["version"] == 2
+    holds = [f["holds"] for f in found["findings"]]
+    assert found["summary"]["held"] == sum(holds) and found["summary"]["measured"] == len(holds)
+    assert all(f["verdict"] == ("holds" if f["holds"] else "does not hold") and f["criterion"]
+               for f in found["findings"])

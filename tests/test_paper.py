@@ -42,7 +42,7 @@ def test_files_written(paper_run):
     for name in paper.FIGURES:
         assert (out / name).stat().st_size > 10_000
     stored = json.loads((out / "findings.json").read_text())
-    assert {f["id"] for f in stored} == {f.id for f in paper_run[2]}
+    assert {f["id"] for f in stored["findings"]} == {f.id for f in paper_run[2]}
     assert (out / "experiment-epuck" / "experiment.md").exists()
     assert {"ideal-coupled", "sampled-coupled"} <= set(experiment.rows)
 

@@ -1,5 +1,5 @@
 """Plain data and files that are never half-written: atomic writes (a temporary file renamed when
-complete), CSV tables with exact round trips, numpy values as YAML/JSON-ready Python data."""
+complete), CSV tables with exact, shortest round trips, numpy values as YAML/JSON-ready Python data."""
 
 from __future__ import annotations
 
@@ -50,9 +50,30 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def float_text(x: float) -> str:
+    """The shortest decimal that reads back as exactly ``x`` (Python's ``repr``: ``0.1``, not
+    ``0.10000000000000001``; ``nan``, ``inf`` and ``-inf`` as such)."""
+    return repr(float(x))
+
+
 def write_table(path: Path, columns: list[str], rows: np.ndarray, int_columns: set[int] | None = None) -> None:
-    """Write a CSV table atomically; float columns with 17 significant digits (exact round trip)."""
-    int_columns = int_columns or set()
-    fmt = ",".join("%d" if k in int_columns else "%.17g" for k in range(len(columns)))
-    with atomic_path(path) as tmp:
-        np.savetxt(tmp, rows, delimiter=",", header=",".join(columns), comments="", fmt=fmt)
+    """Write a CSV table atomically: a header line, then one line per row.
+
+    Float columns are written as their shortest round-trip decimal (:func:`float_text`): exact (reading
+    the file gives back the same float64, bit for bit) and as short as that allows, so a time on a 0.1 s
+    grid reads ``0.1``, and a number that is not a short decimal keeps all the digits it needs (up to 17
+    significant). Columns in ``int_columns`` are whole numbers.
+    """
+    ints = sorted(int_columns or ())
+    n = len(columns)
+    rows = np.asarray(rows, dtype=float).reshape(-1, n)
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
+        f.write(",".join(columns) + "\n")
+        block = 65536  # rows formatted at a time: memory bounded for long runs
+        for start in range(0, rows.shape[0], block):
+            lines = []
+            for row in rows[start:start + block].tolist():  # Python floats: repr is the shortest round trip
+                for k in ints:
+                    row[k] = int(row[k])
+                lines.append(",".join(map(repr, row)))
+            f.write("\n".join(lines) + "\n")

@@ -1,4 +1,5 @@
-"""Result of a run: time-first arrays (never squeezed) and the resolved scenario; save/load; CSV; the
+"""Result of a run: time-first arrays (never squeezed) and the resolved scenario; save/load; CSV; a long
+pandas table (:meth:`Result.to_pandas`) beside the xarray Dataset; the
 metrics of :mod:`vsform.core.metrics` applied to a result (:func:`formation_index`, :func:`tracking_error_norm`,
 :func:`first_perturbation`)."""
 
@@ -94,6 +95,44 @@ class Result:
         ds.attrs["info_yaml"] = yaml.safe_dump(plain_data(self.info), sort_keys=False)
         ds.attrs["vsform_format"] = 1
         return ds
+
+    def quantities(self) -> dict[str, np.ndarray]:
+        """Every recorded per-robot quantity as an (n_t, N) array, by the column name of
+        :meth:`to_pandas` (x, y, theta, v, omega, x_d, y_d, theta_d, v_d, omega_d, xe, ye, thetae, px, py,
+        and F, tau, ve, omegae where the run has them)."""
+        out: dict[str, np.ndarray] = {}
+        groups: list[tuple[np.ndarray | None, tuple[str, ...]]] = [
+            (self.pose, ("x", "y", "theta")),
+            (self.velocity, ("v", "omega")),
+            (self.desired, ("x_d", "y_d", "theta_d")),
+            (self.desired_velocity, ("v_d", "omega_d")),
+            (self.error, ("xe", "ye", "thetae")),
+            (self.place, ("px", "py")),
+            (self.force, ("F", "tau")),
+            (self.velocity_error, ("ve", "omegae")),
+        ]
+        for array, names in groups:
+            if array is not None:
+                for k, name in enumerate(names):
+                    out[name] = array[..., k]
+        return out
+
+    def to_pandas(self) -> Any:
+        """A long ``pandas.DataFrame``: one row per (time, robot), time-major, with the columns ``t`` [s],
+        ``robot`` (its name), ``robot_number`` (1..N, as in trajectory.csv) and every recorded quantity of
+        :meth:`quantities` (units as in the attributes of :class:`Result`). The formation index (43), one
+        number per time, is :func:`formation_index`."""
+        import pandas as pd  # heavy; on purpose here: only this export needs it
+
+        n_t, n = self.n_t, self.n_robots
+        columns: dict[str, Any] = {
+            "t": np.repeat(self.t, n),
+            "robot": pd.Categorical(np.tile(np.asarray(self.names, dtype=object), n_t),
+                                    categories=list(dict.fromkeys(self.names))),
+            "robot_number": np.tile(np.arange(1, n + 1), n_t),
+        }
+        columns.update({name: a.reshape(n_t * n) for name, a in self.quantities().items()})
+        return pd.DataFrame(columns)
 
     @classmethod
     def from_xarray(cls, ds: Any) -> Result:

@@ -47,6 +47,13 @@ triangle.yaml and octagon.yaml):
 And for ``vsform paper --out DIR``: each case's trajectory.csv and index.csv (the six cases, and the
 six of experiment-epuck/), as arrays (``paper-<case>.npz``, ``paper-epuck-<case>.npz``), and the
 numbers and verdicts of findings.json, experiment-epuck/experiment.json and mismatch.json.
+
+Formats changed since the recording (issue 12), read here so that the same numbers are compared:
+summary.json gained the run's outcome (:data:`SUMMARY_ADDED`, left out of the comparison) and its check
+report a few numbers (:data:`CHECK_VALUES_ADDED`, likewise);
+findings.json became an object (:func:`findings_as_recorded` reads it back as the recording's list); the
+CSV files write their floats as the shortest round-trip decimal (``0.1``, not ``0.10000000000000001``),
+which ``numpy.loadtxt`` reads back to the same float64 as before.
 """
 
 from __future__ import annotations
@@ -80,6 +87,47 @@ OVERRIDES: dict[str, list[str]] = {}
 
 # Keys of summary.json that are measurements of the machine, not results.
 VOLATILE = {"wall_time_s"}
+
+# Keys that summary.json gained after the recording (issue 12: the run's outcome, its divergence bound);
+# they are no results of the recorded code, so the comparison leaves them out (test_golden checks them).
+SUMMARY_ADDED = ("outcome", "complete", "exit_code", "problems", "divergence", "failure")
+
+
+# Numbers that the check report (summary.json's "check") gained after the recording, in the values of its
+# conditions (issue 18: the certified bounds on the smallest eigenvalues and whether the exact one was
+# computed; Definition 2.2's product as its logarithm and the number of robots). The recorded values
+# beside them are compared as before.
+CHECK_VALUES_ADDED = ("lower_bound", "upper_bound", "exact", "log_mu", "log_mu_inside", "log_prod_at_end",
+                      "n_robots")
+
+
+def summary_as_recorded(summary: dict[str, Any]) -> dict[str, Any]:
+    """summary.json in the layout of the recording: without the keys added after it (:data:`SUMMARY_ADDED`,
+    and :data:`CHECK_VALUES_ADDED` in the check report's conditions)."""
+    out = {k: v for k, v in summary.items() if k not in SUMMARY_ADDED}
+    check = out.get("check")
+    if isinstance(check, dict) and isinstance(check.get("conditions"), list):
+        conditions = []
+        for c in check["conditions"]:
+            if isinstance(c, dict) and isinstance(c.get("values"), dict):
+                c = {**c, "values": {k: v for k, v in c["values"].items() if k not in CHECK_VALUES_ADDED}}
+            conditions.append(c)
+        out["check"] = {**check, "conditions": conditions}
+    return out
+
+
+def findings_as_recorded(doc: Any) -> list[dict[str, Any]]:
+    """findings.json in the layout of the recording: a list of {id, claim, source, measured, holds}.
+
+    Since issue 12 the file is an object (version 2: summary, findings with criterion, threshold,
+    measured, verdict, holds; skipped); the recording's list (version 1) is read as it is. The numbers
+    and verdicts compared are the same either way: ``measured`` and ``holds`` of every finding."""
+    if isinstance(doc, list):
+        return doc
+    if not isinstance(doc, dict) or doc.get("version") != 2:
+        version = doc.get("version") if isinstance(doc, dict) else None
+        raise ValueError(f"findings.json: unknown layout (version {version!r})")
+    return [{k: f[k] for k in ("id", "claim", "source", "measured", "holds")} for f in doc["findings"]]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -217,11 +265,12 @@ def run_scenario(rel: str, overrides: list[str], workdir: Path) -> dict[str, Any
     vsform_command(["run", str(path), "--out", str(out), "--no-figures", *(f"--set={o}" for o in overrides)])
     cli_seconds = time.perf_counter() - t1
     summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    numbers, summary_verdicts = leaves(summary)
+    numbers, summary_verdicts = leaves(summary_as_recorded(summary))
     saved = result_arrays(load_result(out / "result.nc"))
     return {"arrays": arrays, "saved_arrays": saved, "n_t": int(np.asarray(result.t).size),
             "names": [str(n) for n in result.names], "law": str(result.law), "check": verdicts,
             "summary": {"numbers": numbers, "verdicts": summary_verdicts},
+            "outcome": {k: summary.get(k) for k in SUMMARY_ADDED if k in summary},
             "seconds": seconds, "cli_seconds": cli_seconds}
 
 
@@ -256,11 +305,16 @@ def run_paper(out: Path) -> dict[str, Any]:
     cases = {f"paper-{c}": paper_case(out / c) for c in PAPER_CASES}
     cases |= {f"paper-epuck-{c}": paper_case(out / "experiment-epuck" / c) for c in EPUCK_CASES}
     docs = {}
+    raw: dict[str, Any] = {}
     for key, rel in (("findings", "findings.json"), ("experiment", "experiment-epuck/experiment.json"),
                      ("mismatch", "experiment-epuck/mismatch.json")):
-        numbers, verdicts = leaves(json.loads((out / rel).read_text(encoding="utf-8")))
+        doc = json.loads((out / rel).read_text(encoding="utf-8"))
+        if key == "findings":
+            raw[key] = doc
+            doc = findings_as_recorded(doc)
+        numbers, verdicts = leaves(doc)
         docs[key] = {"file": rel, "numbers": numbers, "verdicts": verdicts}
-    return {"cases": cases, "documents": docs, "seconds": seconds}
+    return {"cases": cases, "documents": docs, "raw": raw, "seconds": seconds}
 
 
 def numpy_simd() -> list[str]:

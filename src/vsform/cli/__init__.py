@@ -1,25 +1,22 @@
-"""The command line: ``vsform paper | run | check | plot | animate | new``.
+"""The command line: ``vsform new | check | run | plot | animate | report | paper | sweep | launch``.
 
-Exit codes: 0 success; 1 a check failed or the simulation diverged; 2 bad input. A user's mistake
-prints one message, never a traceback (``--debug`` shows it).
+Exit codes (the README's table): 0 success; 1 a run written but not a success (a condition of
+Theorem 3.1 / 3.2 violated, the errors beyond the divergence bound, the solver failed: see
+:mod:`vsform.cli.outcome`), or ``check`` found a condition violated; 2 bad input (nothing written); 130
+interrupted. A user's mistake prints one message, never a traceback (``--debug`` shows it). No command
+replaces a file without ``--force``, and none deletes a file it did not write (:mod:`vsform.cli.files`).
 """
 
 from __future__ import annotations
 
-import contextlib
-import errno
 import json
 import math
-import os
 import re
-import shutil
-import signal
 import sys
-import tempfile
-import threading
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -28,12 +25,25 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from vsform.config.load import load_scenario
+from vsform.cli.files import (
+    Replacement,
+    atomic_directory,
+    check_target,
+    os_error_text,
+    refuse_existing,
+    staged_files,
+    terminate_as_interrupt,
+)
+from vsform.cli.helptext import Command, Group
+from vsform.cli.outcome import Outcome, assess, failed, violated_text
+from vsform.cli.tune import tune
+from vsform.config.load import expect_kind, load_scenario, read_scenario_data
 from vsform.config.scenario import Scenario
 from vsform.config.starter import STARTER_TOML, STARTER_YAML
+from vsform.core.conditions import CheckReport
 from vsform.core.metrics import decay, peak, segment_bounds
 from vsform.errors import ScenarioError, SimulationError, VsformError
-from vsform.io import atomic_path, umask
+from vsform.io import atomic_path
 from vsform.result import Result, formation_index, load_result, tracking_error_norm
 from vsform.runtime.config import Faults
 from vsform.runtime.launch import LaunchOptions, check_launchable, connect_hint, launch
@@ -44,33 +54,43 @@ from vsform.sweep import describe_plan, report_runs, run_sweep
 from vsform.version import __version__
 from vsform.views.animate import FORMATS, animate
 from vsform.views.plot import standard_figures
-from vsform.views.report import report_directory, write_report, write_sweep_report
+from vsform.views.report import REPORT_NAME, report_directory, write_report, write_sweep_report
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="Distributed formation control of unicycle robots "
-                  "(Sadowska et al., Int. J. Control 84(11), 2011).")
+app = typer.Typer(cls=Group, add_completion=False, no_args_is_help=True,
+                  help="Distributed formation control of unicycle robots (Sadowska et al., Int. J. Control "
+                       "84(11), 2011).")
 console = Console(stderr=True)
 out_console = Console(markup=False)  # it prints user text (names, paths, keys): no rich markup in it
 STATE = {"debug": False}
 
+# the names kept for one release (tests and scripts used them from here)
+_check_target = check_target
+_os_error_text = os_error_text
+
+
+def _version(value: bool) -> None:
+    if value:
+        out_console.print(f"vsform {__version__}", highlight=False)
+        raise typer.Exit(0)
+
 
 @app.callback()
-def main(debug: Annotated[bool, typer.Option("--debug", help="show tracebacks")] = False) -> None:
-    """vsform: virtual-structure formation control with mutual coupling."""
+def main(
+    debug: Annotated[bool, typer.Option("--debug", help="show tracebacks")] = False,
+    version: Annotated[bool, typer.Option("--version", help="print vsform's version and exit", is_eager=True,
+                                          callback=_version)] = False,
+) -> None:
+    """vsform: virtual-structure formation control with mutual coupling.
+
+    Start with `vsform new mine.yaml`, then `vsform check mine.yaml` and `vsform run mine.yaml`.
+    """
     STATE["debug"] = debug
 
 
-def _os_error_text(exc: OSError) -> str:
-    """'cannot write PATH: REASON', naming the path the user gave rather than our temporary one
-    (``.NAME.xxxx.partial`` beside it, made by :func:`atomic_directory`)."""
-    if exc.filename is None:
-        return str(exc)
-    name = Path(str(exc.filename))
-    m = re.fullmatch(r"\.(.+)\.[^.]+\.partial", name.name)
-    shown = name.with_name(m.group(1)) if m else name
-    what = {errno.EEXIST: "a file is in the way", errno.ENOTDIR: "a part of the path is a file, not a directory",
-            errno.EACCES: "permission denied", errno.EROFS: "read-only file system",
-            errno.ENOENT: "no such directory"}.get(exc.errno or 0, exc.strerror or str(exc))
-    return f"cannot write {shown}: {what}"
+def _say(text: str, style: str = "") -> None:
+    """One message on stderr: ``STYLE: text`` (user text is escaped)."""
+    head = {"warning": "[yellow]warning:[/yellow] ", "error": "[red]error:[/red] ", "note": "note: "}.get(style, "")
+    console.print(head + escape(text), highlight=False, soft_wrap=True)
 
 
 def guarded(func: Callable[[], int]) -> None:
@@ -95,7 +115,7 @@ def guarded(func: Callable[[], int]) -> None:
     except OSError as exc:  # an output path that cannot be written (under a file, read-only, a directory...)
         if STATE["debug"]:
             raise
-        console.print(f"[red]error:[/red] {escape(_os_error_text(exc))}", highlight=False, soft_wrap=True)
+        console.print(f"[red]error:[/red] {escape(os_error_text(exc))}", highlight=False, soft_wrap=True)
         raise typer.Exit(2) from None
     except MemoryError:
         if STATE["debug"]:
@@ -109,77 +129,17 @@ def guarded(func: Callable[[], int]) -> None:
     raise typer.Exit(code)
 
 
-def progress_runner(label: str) -> Callable[[str, Any], Any]:
-    """A simulate_case callable that shows a progress bar per case (rich; works without a terminal)."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-
-    def run(name: str, sc: Scenario) -> Result:
-        with Progress(TextColumn(f"{label} {name:<24}"), BarColumn(), TextColumn("t = {task.fields[t]:>7.1f} s"),
-                      TimeElapsedColumn(), console=console, transient=False) as bar:
-            task = bar.add_task(name, total=sc.duration, t=0.0)
-
-            def cb(t: float, total: float) -> None:
-                bar.update(task, completed=t, t=t)
-
-            return simulate(sc, progress=cb)
-
-    return run
-
-
-@app.command()
-def paper(
-    out: Annotated[Path, typer.Option("--out", help="output directory")] = Path("paper-results"),
-    html_report: Annotated[bool, typer.Option("--report", help="also write <case>/report.html for every case "
-                                              "(needs the extra \\[viewer])")] = False,
-) -> None:
-    """Reproduce the paper: Section 4 (Figures 5-10), the Section-5 trajectory (Figures 12-13), and the
-    Section-5 experiment with E-Puck robots in the loop (experiment-epuck/)."""
-
-    def body() -> int:
-
-        t0 = time.perf_counter()
-        run = run_paper(out, simulate_case=progress_runner("simulating"))
-        found = run.findings
-        if html_report:
-            for case, r in run.results.items():
-                write_report(r, out / case)
-        table = Table(title=f"Findings of Sadowska et al. (2011), measured ({time.perf_counter() - t0:.1f} s)")
-        table.add_column("id")
-        table.add_column("finding (source)")
-        table.add_column("measured")
-        table.add_column("verdict")
-        for f in found:
-            table.add_row(f.id, f"{f.claim} ({f.source})", f.summary(),
-                          "[green]holds[/green]" if f.holds else "[red]does not hold[/red]")
-        wide = Console(width=max(out_console.width, 170))
-        wide.print(table)
-        n_ok = sum(f.holds for f in found)
-        out_console.print(f"{n_ok}/{len(found)} findings hold; results, figures and findings.json in {out}/")
-        if run.experiment is not None:
-            out_console.print("\nSection 5 with E-Puck robots in the loop (experiment-epuck/experiment.md):")
-            out_console.print(run.experiment.markdown(), highlight=False, soft_wrap=True)
-        return 0
-
-    guarded(body)
-
-
-@app.command()
-def report(
-    directory: Annotated[Path, typer.Argument(help="a run directory (holding result.nc, and summary.json if any)")],
-) -> None:
-    """Write DIR/report.html: a self-contained interactive report of a saved run (no network needed)."""
-
-    def body() -> int:
-        path = report_directory(directory)
-        out_console.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
-        return 0
-
-    guarded(body)
+def _kept(replacement: Replacement, target: Path) -> None:
+    """Name the files a re-run with --force found and kept."""
+    if replacement.kept:
+        shown = ", ".join(replacement.kept[:6]) + (f" and {len(replacement.kept) - 6} more"
+                                                   if len(replacement.kept) > 6 else "")
+        _say(f"kept {len(replacement.kept)} file(s) in {target}/ that this command did not write: {shown} "
+             "(made from the earlier outputs)", "note")
 
 
 # ---------------------------------------------------------------------------------------------------
-# run | check | plot | animate | new
+# Options shared by several commands
 # ---------------------------------------------------------------------------------------------------
 
 SetOption = Annotated[
@@ -188,6 +148,79 @@ SetOption = Annotated[
                  help="override a field before validation, e.g. --set duration=20 --set robots[2].gains.c_x=3 "
                       "(repeatable; lists numbered from 1; robots by number or name)"),
 ]
+ForceOption = Annotated[bool, typer.Option("--force", help="replace the files this command writes where they "
+                                           "exist (other files are kept)")]
+ScenarioArgument = Annotated[Path, typer.Argument(metavar="SCENARIO", help="scenario file (.yaml, .yml or .toml)",
+                                                  show_default=False)]
+RunDirArgument = Annotated[Path, typer.Argument(metavar="DIR", help="a run directory (holding result.nc)",
+                                                show_default=False)]
+
+RUN_OWNS = ("result.nc", "trajectory.csv", "index.csv", "summary.json", "scenario.yaml", REPORT_NAME,
+            *(f"figures/{name}.{ext}" for name in ("paths", "index", "errors", "inputs")
+              for ext in ("png", "pdf", "svg")),
+            "runtime.json", "launch.json", "logs/*")
+"""Files of a run directory that `run` or `launch` writes, some only with an option: with --force a re-run
+replaces them (and removes those it does not write this time); every other file is kept."""
+
+PAPER_OWNS = ("findings.json", "fig*.png", "fig*.pdf", "fig*.svg", "kinematic-*/*", "dynamic-*/*",
+              "experiment-coupled/*", "experiment-uncoupled/*", "experiment-epuck/*")
+"""The files of `vsform paper`'s directory (the same rule)."""
+
+
+# ---------------------------------------------------------------------------------------------------
+# new | check | run
+# ---------------------------------------------------------------------------------------------------
+
+
+@app.command("new", cls=Command)
+def new_command(
+    file: Annotated[Path, typer.Argument(metavar="FILE", help="the scenario file to create (.yaml, .yml or .toml)",
+                                         show_default=False)],
+    force: Annotated[bool, typer.Option("--force", help="replace an existing file")] = False,
+) -> None:
+    """Write a commented starter scenario (YAML, or TOML for a .toml name) to edit, check and run."""
+
+    def body() -> int:
+        if file.suffix.lower() not in (".yaml", ".yml", ".toml"):
+            raise ScenarioError(f"{file}: expected a name ending in .yaml, .yml or .toml (the format is taken from "
+                                f"it); got the suffix {file.suffix or '(none)'!r}")
+        if file.exists() and not force:
+            raise ScenarioError(f"{file}: exists; use --force to overwrite it")
+        text = STARTER_TOML if file.suffix.lower() == ".toml" else STARTER_YAML
+        with atomic_path(file) as tmp:
+            tmp.write_text(text, encoding="utf-8")
+        out_console.print(f"wrote {file}; check it with `vsform check {file}` and run it with "
+                          f"`vsform run {file} --out runs/first`", highlight=False, soft_wrap=True)
+        return 0
+
+    guarded(body)
+
+
+@app.command("check", cls=Command)
+def check_command(
+    scenario: ScenarioArgument,
+    set_: SetOption = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
+) -> None:
+    """Check the conditions of Theorem 3.1 (kinematic law) or 3.2 (dynamic law) for a scenario.
+
+    Exit 0 when every condition holds, 1 when one is violated (named, with its numbers), 2 on bad input.
+    """
+
+    def body() -> int:
+        sc = load_scenario(scenario, list(set_ or []))
+        report = check(sc)
+        if as_json:
+            out_console.print_json(json.dumps(_finite(report.to_dict())))
+        else:
+            out_console.print(report.text(), highlight=False, markup=False, soft_wrap=True)
+        if not report.ok:
+            for c in report.violated:
+                console.print(f"violated: {c.name}: {c.detail}", highlight=False, markup=False, soft_wrap=True)
+            return 1
+        return 0
+
+    guarded(body)
 
 
 class LazyProgress:
@@ -219,89 +252,6 @@ class LazyProgress:
             self.bar = None
 
 
-def _check_target(path: Path, force: bool) -> None:
-    if path.exists() and not path.is_dir():
-        raise ScenarioError(f"--out {path}: exists and is not a directory")
-    if path.is_dir() and any(path.iterdir()) and not force:
-        raise ScenarioError(f"--out {path}: exists and is not empty; use --force to replace it")
-
-
-@contextlib.contextmanager
-def _deferred_interrupt() -> Iterator[None]:
-    """Hold Ctrl-C during a few renames, so that DIR is either the old or the new one, never missing."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if caught:
-        raise KeyboardInterrupt
-
-
-@contextlib.contextmanager
-def _terminate_as_interrupt() -> Iterator[None]:
-    """Treat SIGTERM like Ctrl-C, so that the clean-up of a partial output runs for both."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
-def _open_permissions(root: Path) -> None:
-    """Give a finished temporary tree the permissions of ordinary new files (mkdtemp/mkstemp make them private)."""
-    mask = umask()
-    os.chmod(root, 0o777 & ~mask)
-    for dirpath, dirnames, filenames in os.walk(root):
-        for d in dirnames:
-            os.chmod(os.path.join(dirpath, d), 0o777 & ~mask)
-        for f in filenames:
-            os.chmod(os.path.join(dirpath, f), 0o666 & ~mask)
-
-
-@contextlib.contextmanager
-def atomic_directory(path: Path, force: bool = False) -> Iterator[Path]:
-    """A temporary directory beside ``path``, renamed onto it when the block succeeds.
-
-    An existing non-empty ``path`` is refused unless ``force`` (then replaced whole, after the new
-    one is complete). On any error or interruption the temporary directory is removed: nothing
-    half-written is left, and an existing ``path`` is untouched.
-    """
-    path = Path(path)
-    _check_target(path, force)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
-    try:
-        yield tmp
-        _open_permissions(tmp)
-        with _deferred_interrupt():
-            _check_target(path, force)
-            if path.is_dir() and not any(path.iterdir()):
-                path.rmdir()
-            if path.exists():
-                old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
-                old.rmdir()
-                os.replace(path, old)
-                os.replace(tmp, path)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
-
-
 def _finite(x: Any) -> Any:
     """JSON-ready: NaN and infinities become null, numpy scalars plain numbers."""
     if isinstance(x, dict):
@@ -315,12 +265,15 @@ def _finite(x: Any) -> Any:
     return x
 
 
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    path.write_text(json.dumps(_finite(data), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+
 def _write_summary_and_views(tmp: Path, result: Any, report: Any, summary: dict[str, Any], figures: bool,
                              html_report: bool) -> None:
     """The parts of a run directory that `run` and `launch` share: summary.json, figures/, report.html."""
-    (tmp / "summary.json").write_text(json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    _write_json(tmp / "summary.json", summary)
     if figures:
-
         standard_figures(result, tmp / "figures")
     if html_report:
         write_report(result, tmp, report)
@@ -380,31 +333,76 @@ def _resolved_header(source: str, overrides: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-@app.command("run")
+def failure_summary(sc: Scenario, report: CheckReport, source: str, overrides: list[str],
+                    wall_s: float) -> dict[str, Any]:
+    """summary.json of a run whose simulation failed: the scenario, the check report, no metrics."""
+    return {"scenario": sc.name, "source": source, "overrides": overrides, "law": sc.law,
+            "n_robots": len(sc.robots), "duration_s": float(sc.duration), "check": report.to_dict(),
+            "wall_time_s": wall_s}
+
+
+def _bound_text(outcome: Outcome) -> str:
+    d = outcome.divergence
+    if d is None:
+        return ""
+    return f"; largest position error {d.max_position_error_m:.3g} m (divergence bound {d.bound_m:.3g} m)"
+
+
+def _report_outcome(outcome: Outcome, report: CheckReport) -> None:
+    """The messages of a run that is not a success, after its one-line summary."""
+    if outcome.outcome == "solver_failed":
+        console.print(f"[red]simulation failed:[/red] {escape(str(outcome.failure['message']))}"  # type: ignore[index]
+                      if outcome.failure else "[red]simulation failed[/red]", highlight=False, soft_wrap=True)
+        if not report.ok:
+            _say(f"Theorem {report.theorem} conditions are violated (see above): "
+                 + "; ".join(c.name for c in report.violated), "note")
+    elif outcome.outcome == "diverged":
+        _say("the run diverged: " + outcome.problems[0].removeprefix("diverged: "), "error")
+    elif outcome.outcome == "incomplete":
+        _say(next(p for p in outcome.problems if p.startswith("incomplete")), "error")
+
+
+def _warn_before(report: CheckReport) -> None:
+    if not report.ok:
+        _say(f"Theorem {report.theorem} conditions violated: {violated_text(report)}; running anyway "
+             "(the theorem does not guarantee this run: it exits 1)", "warning")
+
+
+@app.command("run", cls=Command)
 def run_command(
-    scenario: Annotated[Path, typer.Argument(help="scenario file (.yaml, .yml or .toml)", show_default=False)],
+    scenario: ScenarioArgument,
     out: Annotated[Path | None, typer.Option(
-        "--out", "-o", help="output directory (default runs/NAME, NAME the scenario's name)")] = None,
+        "--out", "-o", metavar="DIR", help="output directory (default runs/NAME, NAME the scenario's name)",
+        show_default=False)] = None,
     set_: SetOption = None,
-    force: Annotated[bool, typer.Option("--force", help="replace an existing non-empty output directory")] = False,
+    force: Annotated[bool, typer.Option("--force", help="write into an existing non-empty directory: replace "
+                                        "the files a run writes, keep every other file")] = False,
     figures: Annotated[bool, typer.Option("--figures/--no-figures", help="draw figures/*.png")] = True,
     html_report: Annotated[bool, typer.Option("--report", help="also write report.html (needs the extra \\[viewer])")]
     = False,
 ) -> None:
-    """Simulate a scenario; write result.nc, trajectory.csv, index.csv, summary.json, scenario.yaml, figures/.
+    """Simulate a scenario; write result.nc, trajectory.csv, index.csv, summary.json, scenario.yaml and figures/.
 
-    Exit 0 on success, 1 if the simulation diverges (the time and robot are named), 2 on bad input.
+    Exit 0 when the run reached its duration with every condition of Theorem 3.1 / 3.2 holding and every
+    position error within the divergence bound (10 times the largest error a robot standing still would
+    have, or the formation's size if larger; printed). Exit 1, with the outputs written and summary.json's
+    "outcome" saying why, when a condition is violated ("conditions_violated"), the errors exceed the bound
+    ("diverged") or the solver fails ("solver_failed": summary.json and scenario.yaml only). Exit 2 on bad
+    input, with nothing written.
     """
 
     def body() -> int:
-
         overrides = list(set_ or [])
         sc = load_scenario(scenario, overrides)
         slug = re.sub(r"[^A-Za-z0-9._-]+", "-", sc.name).strip(".-") or "run"  # a name is not a path
         target = out if out is not None else Path("runs") / slug
-        _check_target(target, force)
+        check_target(target, force)
         report = check(sc)
-        with _terminate_as_interrupt(), atomic_directory(target, force) as tmp:
+        _warn_before(report)
+        replacement = Replacement()
+        failure: SimulationError | None = None
+        result: Result | None = None
+        with terminate_as_interrupt(), atomic_directory(target, force, RUN_OWNS, replacement) as tmp:
             bar = LazyProgress(f"simulating {sc.name}")
             t0 = time.perf_counter()
             try:
@@ -412,55 +410,46 @@ def run_command(
                     # a diverging state is reported as a SimulationError (time, robot), not as numpy noise
                     warnings.simplefilter("ignore", RuntimeWarning)
                     result = simulate(sc, progress=bar)
+            except SimulationError as exc:
+                failure = exc
             finally:
                 bar.close()
             wall = time.perf_counter() - t0
-            result.save(tmp / "result.nc")
-            result.write_csv(tmp)
             (tmp / "scenario.yaml").write_text(_resolved_header(str(scenario), overrides) + sc.to_yaml(),
                                                 encoding="utf-8")
-            summary = run_summary(result, report, str(scenario), overrides, wall)
-            _write_summary_and_views(tmp, result, report, summary, figures, html_report)
-        fi = summary["formation_index"]
-        out_console.print(f"{sc.name}: {result.n_robots} robots, {sc.law} law, t = 0..{sc.duration:g} s "
-                          f"in {wall:.2f} s; "
-                          f"I peak {fi['peak']:.4g} m², final {fi['final']:.4g} m²", highlight=False, soft_wrap=True)
-        if not report.ok:
-            names = escape("; ".join(f"{c.name} ({c.detail})" for c in report.violated))
-            console.print(f"[yellow]warning:[/yellow] Theorem {report.theorem} conditions violated: {names}",
-                          highlight=False, soft_wrap=True)
-        out_console.print(f"wrote {target}/", highlight=False, soft_wrap=True)
-        return 0
+            if failure is not None or result is None:
+                assert failure is not None
+                outcome = failed(failure, report)
+                _write_json(tmp / "summary.json", {**outcome.summary_fields(),
+                                                   **failure_summary(sc, report, str(scenario), overrides, wall)})
+            else:
+                result.save(tmp / "result.nc")
+                result.write_csv(tmp)
+                outcome = assess(result, report)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)  # figures of a diverged run
+                    summary = {**outcome.summary_fields(), **run_summary(result, report, str(scenario), overrides,
+                                                                          wall)}
+                    _write_summary_and_views(tmp, result, report, summary, figures, html_report)
+        if result is not None:
+            fi = formation_index(result)
+            out_console.print(f"{sc.name}: {result.n_robots} robots, {sc.law} law, t = 0..{sc.duration:g} s "
+                              f"in {wall:.2f} s; I peak {float(fi.max()):.4g} m², final {float(fi[-1]):.4g} m²"
+                              f"{_bound_text(outcome)}", highlight=False, soft_wrap=True)
+        _report_outcome(outcome, report)
+        _kept(replacement, target)
+        tail = "" if outcome.exit_code == 0 else f' (outcome "{outcome.outcome}" in summary.json; exit 1)'
+        out_console.print(f"wrote {target}/{tail}", highlight=False, soft_wrap=True)
+        if failure is not None and STATE["debug"]:
+            raise failure
+        return outcome.exit_code
 
     guarded(body)
 
 
-@app.command("check")
-def check_command(
-    scenario: Annotated[Path, typer.Argument(help="scenario file (.yaml, .yml or .toml)", show_default=False)],
-    set_: SetOption = None,
-    as_json: Annotated[bool, typer.Option("--json", help="print the report as JSON")] = False,
-) -> None:
-    """Check the conditions of Theorem 3.1 (kinematic law) or 3.2 (dynamic law) for a scenario.
-
-    Exit 0 when every condition holds, 1 when one is violated (named, with its numbers), 2 on bad input.
-    """
-
-    def body() -> int:
-
-        sc = load_scenario(scenario, list(set_ or []))
-        report = check(sc)
-        if as_json:
-            out_console.print_json(json.dumps(_finite(report.to_dict())))
-        else:
-            out_console.print(report.text(), highlight=False, markup=False, soft_wrap=True)
-        if not report.ok:
-            for c in report.violated:
-                console.print(f"violated: {c.name}: {c.detail}", highlight=False, markup=False, soft_wrap=True)
-            return 1
-        return 0
-
-    guarded(body)
+# ---------------------------------------------------------------------------------------------------
+# plot | animate | report
+# ---------------------------------------------------------------------------------------------------
 
 
 def _result_file(directory: Path) -> Path:
@@ -468,43 +457,50 @@ def _result_file(directory: Path) -> Path:
         return directory
     path = directory / "result.nc"
     if not path.exists():
+        if (directory / "summary.json").exists():
+            raise ScenarioError(f"{directory}: no result.nc here (its summary.json says why: the run did not "
+                                "produce one)")
         raise ScenarioError(f"{directory}: no result.nc here (write one with `vsform run SCENARIO --out {directory}`)")
     return path
 
 
-@app.command("plot")
+@app.command("plot", cls=Command)
 def plot_command(
-    directory: Annotated[Path, typer.Argument(help="a run directory (holding result.nc)", show_default=False)],
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="figure directory (default DIR/figures)")] = None,
+    directory: RunDirArgument,
+    out: Annotated[Path | None, typer.Option("--out", "-o", metavar="DIR", help="figure directory (default "
+                                             "DIR/figures)", show_default=False)] = None,
+    force: ForceOption = False,
 ) -> None:
     """Re-draw the figures of a saved run (paths, index I(t), errors, inputs) from its result.nc."""
 
     def body() -> int:
-
         result = load_result(_result_file(directory))
         target = out if out is not None else (directory if directory.is_dir() else directory.parent) / "figures"
-        paths = standard_figures(result, target)
-        out_console.print(f"wrote {', '.join(str(p) for p in paths)}", highlight=False, soft_wrap=True)
+        with staged_files(target, force) as tmp:
+            names = [p.name for p in standard_figures(result, tmp)]
+        out_console.print(f"wrote {', '.join(str(target / n) for n in names)}", highlight=False, soft_wrap=True)
         return 0
 
     guarded(body)
 
 
-@app.command("animate")
+@app.command("animate", cls=Command)
 def animate_command(
-    directory: Annotated[Path, typer.Argument(help="a run directory (holding result.nc)", show_default=False)],
-    fmt: Annotated[str | None, typer.Option("--format", "-f", help="mp4 (H.264, bundled ffmpeg) or gif (Pillow); "
-                                            "default: the suffix of --out, else mp4", show_default=False)] = None,
-    out: Annotated[Path | None, typer.Option("--out", "-o",
-                                             help="file to write, .mp4 or .gif (default DIR/animation.FORMAT)")] = None,
-    fps: Annotated[int, typer.Option("--fps", help="frames per second")] = 20,
-    frames: Annotated[int, typer.Option("--frames", help="at most this many frames, spread over the run")] = 200,
-    dpi: Annotated[int, typer.Option("--dpi", help="resolution (960 x 480 pixels at 100)")] = 100,
+    directory: RunDirArgument,
+    fmt: Annotated[str | None, typer.Option("--format", "-f", metavar="FORMAT", help="mp4 (H.264, bundled ffmpeg) "
+                                            "or gif (Pillow); default: the suffix of --out, else mp4",
+                                            show_default=False)] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", metavar="FILE", help="file to write, .mp4 or .gif "
+                                             "(default DIR/animation.FORMAT)", show_default=False)] = None,
+    fps: Annotated[int, typer.Option("--fps", metavar="N", help="frames per second")] = 20,
+    frames: Annotated[int, typer.Option("--frames", metavar="N", help="at most this many frames, spread over "
+                                        "the run")] = 200,
+    dpi: Annotated[int, typer.Option("--dpi", metavar="N", help="resolution (960 x 480 pixels at 100)")] = 100,
+    force: ForceOption = False,
 ) -> None:
     """Animate a saved run: the robots, their desired places, the virtual structure and I(t)."""
 
     def body() -> int:
-
         if fmt is not None and fmt not in FORMATS:
             raise ScenarioError(f"--format: expected one of {', '.join(FORMATS)}; got {fmt!r}")
         suffix = out.suffix.lower().lstrip(".") if out is not None else ""
@@ -516,7 +512,8 @@ def animate_command(
         result = load_result(_result_file(directory))
         base = directory if directory.is_dir() else directory.parent
         target = out if out is not None else base / f"animation.{kind}"
-        with _terminate_as_interrupt():
+        refuse_existing([target], force)
+        with terminate_as_interrupt():
             path = animate(result, target, fmt=kind, fps=fps, max_frames=frames, dpi=dpi)  # type: ignore[arg-type]
         out_console.print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)", highlight=False, soft_wrap=True)
         return 0
@@ -524,39 +521,126 @@ def animate_command(
     guarded(body)
 
 
-@app.command("new")
-def new_command(
-    file: Annotated[Path, typer.Argument(help="the scenario file to create (.yaml or .toml)", show_default=False)],
-    force: Annotated[bool, typer.Option("--force", help="overwrite an existing file")] = False,
+@app.command("report", cls=Command)
+def report(
+    directory: Annotated[Path, typer.Argument(metavar="DIR", help="a run directory (holding result.nc, and "
+                                              "summary.json if any)", show_default=False)],
+    force: ForceOption = False,
 ) -> None:
-    """Write a commented starter scenario (YAML, or TOML for a .toml name) to edit and run."""
+    """Write DIR/report.html: a self-contained interactive report of a saved run (no network needed)."""
 
     def body() -> int:
-
-        if file.suffix.lower() not in (".yaml", ".yml", ".toml"):
-            raise ScenarioError(f"{file}: expected a name ending in .yaml, .yml or .toml (the format is taken from "
-                                f"it); got the suffix {file.suffix or '(none)'!r}")
-        if file.exists() and not force:
-            raise ScenarioError(f"{file}: exists; use --force to overwrite it")
-        text = STARTER_TOML if file.suffix.lower() == ".toml" else STARTER_YAML
-        with atomic_path(file) as tmp:
-            tmp.write_text(text, encoding="utf-8")
-        out_console.print(f"wrote {file}; check it with `vsform check {file}` and run it with "
-                          f"`vsform run {file} --out runs/first`", highlight=False, soft_wrap=True)
+        refuse_existing([directory / REPORT_NAME], force)
+        path = report_directory(directory)
+        out_console.print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
         return 0
 
     guarded(body)
 
 
-@app.command("sweep")
+# ---------------------------------------------------------------------------------------------------
+# paper | sweep | launch
+# ---------------------------------------------------------------------------------------------------
+
+
+def progress_runner(label: str) -> Callable[[str, Any], Any]:
+    """A simulate_case callable that shows a progress bar per case (rich; works without a terminal)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    def run(name: str, sc: Scenario) -> Result:
+        with Progress(TextColumn(f"{label} {escape(name):<24}"), BarColumn(),
+                      TextColumn("t = {task.fields[t]:>7.1f} s"), TimeElapsedColumn(), console=console,
+                      transient=False) as bar:
+            task = bar.add_task(name, total=sc.duration, t=0.0)
+
+            def cb(t: float, total: float) -> None:
+                bar.update(task, completed=t, t=t)
+
+            return simulate(sc, progress=cb)
+
+    return run
+
+
+@app.command("paper", cls=Command)
+def paper(
+    out: Annotated[Path, typer.Option("--out", "-o", metavar="DIR", help="output directory")] = Path("paper-results"),
+    html_report: Annotated[bool, typer.Option("--report", help="also write CASE/report.html for every case "
+                                              "(needs the extra \\[viewer])")] = False,
+    force: Annotated[bool, typer.Option("--force", help="write into an existing non-empty directory: replace "
+                                        "the files the study writes, keep every other file")] = False,
+) -> None:
+    """Reproduce the paper: Section 4 (Figures 5-10), the Section-5 trajectory (Figures 12-13), and the
+    Section-5 experiment with E-Puck robots in the loop (experiment-epuck/).
+
+    Writes each case's CSV and netCDF, the figures, findings.json (every finding with its criterion,
+    threshold, measured numbers and verdict) and experiment-epuck/. Without mujoco (the light core) the
+    experiment's MuJoCo cases are skipped, and said so here and in findings.json.
+
+    Exit 0 when every case ran and every finding was measured, whatever its verdict (a finding that does
+    not hold is a result, reported as such); 1 when a case failed to run; 2 on bad input.
+    """
+
+    def body() -> int:
+        t0 = time.perf_counter()
+        check_target(out, force)
+        replacement = Replacement()
+        with terminate_as_interrupt(), atomic_directory(out, force, PAPER_OWNS, replacement) as tmp:
+            run = run_paper(tmp, simulate_case=progress_runner("simulating"))
+            if html_report:
+                for case, r in run.results.items():
+                    write_report(r, tmp / case)
+        found = run.findings
+        table = Table(title=f"Findings of Sadowska et al. (2011), measured ({time.perf_counter() - t0:.1f} s)")
+        table.add_column("id")
+        table.add_column("finding (source)")
+        table.add_column("measured")
+        table.add_column("verdict")
+        for f in found:
+            table.add_row(escape(f.id), escape(f"{f.claim} ({f.source})"), escape(f.summary()),
+                          "[green]holds[/green]" if f.holds else "[red]does not hold[/red]")
+        wide = Console(width=max(out_console.width, 170))
+        wide.print(table)
+        n_ok = sum(f.holds for f in found)
+        out_console.print(f"{n_ok}/{len(found)} findings hold; results, figures and findings.json in {out}/",
+                          highlight=False, soft_wrap=True)
+        if run.experiment is not None:
+            out_console.print("\nSection 5 with E-Puck robots in the loop (experiment-epuck/experiment.md):")
+            out_console.print(run.experiment.markdown(), highlight=False, soft_wrap=True)
+        for s in run.skipped:
+            _say(s.text() + " (listed under \"skipped\" in findings.json)", "warning")
+        _kept(replacement, out)
+        return 0
+
+    guarded(body)
+
+
+SWEEP_EXAMPLE = """\
+A sweep file names a scenario as its base and says what varies, e.g.
+
+    name: delay-study
+    base: mine.yaml            # a scenario file, relative to this one
+    set: {duration: 30}        # overrides of every run
+    grid:                      # every combination of these values
+      network.delay: [0, 0.05, 0.1]
+      robots[2].gains.c_x: [1, 2]
+    repeats: 3                 # each point under 3 derived seeds
+"""
+
+
+@app.command("sweep", cls=Command, help="Run a parameter study: a base scenario, a grid and/or random samples "
+             "of overrides, repeats.\n\n" + SWEEP_EXAMPLE + "\nExit 0 when the study ran (runs that diverge are "
+             "rows of its table, counted), 2 on bad input.")
 def sweep_command(
-    spec: Annotated[Path, typer.Argument(help="the sweep file (.yaml or .toml)", show_default=False)],
-    out: Annotated[Path | None, typer.Option("--out", help="output directory (default: results/ beside the "
-                                             "sweep file); a restart into it resumes")] = None,
-    workers: Annotated[int | None, typer.Option("--workers", min=1, help="local processes (default: CPU count); "
-                                                "1 runs in this process")] = None,
-    dask: Annotated[str | None, typer.Option("--dask", help="run on a dask.distributed scheduler at ADDRESS, or "
-                                             "'local' for an embedded cluster on 127.0.0.1")] = None,
+    spec: Annotated[Path, typer.Argument(metavar="SWEEP", help="the sweep file (.yaml, .yml or .toml)",
+                                         show_default=False)],
+    out: Annotated[Path | None, typer.Option("--out", "-o", metavar="DIR", help="output directory (default: "
+                                             "results/ beside the sweep file); a restart into it resumes",
+                                             show_default=False)] = None,
+    workers: Annotated[int | None, typer.Option("--workers", min=1, metavar="N", help="local processes (default: "
+                                                "CPU count); 1 runs in this process", show_default=False)] = None,
+    dask: Annotated[str | None, typer.Option("--dask", metavar="ADDRESS", help="run on a dask.distributed "
+                                             "scheduler at ADDRESS, or 'local' for an embedded cluster on 127.0.0.1",
+                                             show_default=False)] = None,
     force: Annotated[bool, typer.Option("--force", help="discard the runs of a different sweep in --out")] = False,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="list the runs and stop")] = False,
     html_report: Annotated[bool, typer.Option("--report", help="also write sweep-report.html: the metric table "
@@ -565,7 +649,6 @@ def sweep_command(
                                                          "again into reports/RUN_ID/ with its report.html "
                                                          "(repeatable)")] = None,
 ) -> None:
-    """Run a parameter study: a base scenario, a grid and/or random samples of overrides, repeats."""
 
     def body() -> int:
         from rich.progress import (
@@ -577,11 +660,12 @@ def sweep_command(
             TimeRemainingColumn,
         )
 
+        expect_kind(read_scenario_data(spec), str(spec), "sweep")
         if dry_run:
             out_console.print(describe_plan(spec), highlight=False, soft_wrap=True)
             return 0
         target = out if out is not None else spec.parent / "results"
-        with Progress(TextColumn(f"sweep {spec.name}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+        with Progress(TextColumn(f"sweep {escape(spec.name)}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                       TimeRemainingColumn(), console=console) as bar:
             task = bar.add_task("runs", total=None)
 
@@ -620,32 +704,36 @@ def _robot_times(values: list[str] | None, option: str) -> dict[int, float]:
     return out
 
 
-@app.command("launch")
+@app.command("launch", cls=Command)
 def launch_command(
-    scenario: Annotated[Path, typer.Argument(help="scenario file (.yaml, .yml or .toml), with a sample_period",
-                                             show_default=False)],
-    out: Annotated[Path | None, typer.Option("--out", "-o",
-                                             help="output directory [default: runs/<name>-launch]")] = None,
+    scenario: Annotated[Path, typer.Argument(metavar="SCENARIO", help="scenario file (.yaml, .yml or .toml), with "
+                                             "a sample_period", show_default=False)],
+    out: Annotated[Path | None, typer.Option("--out", "-o", metavar="DIR",
+                                             help="output directory (default runs/NAME-launch)",
+                                             show_default=False)] = None,
     set_: SetOption = None,
-    clock: Annotated[str, typer.Option("--clock", help="lockstep (every agent steps once per sample; "
+    clock: Annotated[str, typer.Option("--clock", metavar="CLOCK", help="lockstep (every agent steps once per sample; "
                                        "deterministic) | realtime (wall-clock rate)")] = "lockstep",
-    listen: Annotated[str | None, typer.Option("--listen", help="the hub's Zenoh endpoint [default: "
-                                               "tcp/127.0.0.1:<free port>]")] = None,
-    connect: Annotated[list[str] | None, typer.Option("--connect", help="further Zenoh endpoint every process "
-                                                      "connects to (repeatable)")] = None,
+    listen: Annotated[str | None, typer.Option("--listen", metavar="ENDPOINT", help="the hub's Zenoh endpoint "
+                                               "(default tcp/127.0.0.1:PORT, a free port)", show_default=False)]
+    = None,
+    connect: Annotated[list[str] | None, typer.Option("--connect", metavar="ENDPOINT", help="further Zenoh endpoint "
+                                                      "every process connects to (repeatable)")] = None,
     remote: Annotated[list[int] | None, typer.Option(
-        "--remote", help="robot whose agent runs elsewhere (repeatable; start it with python -m vsform.runtime.agent)",
+        "--remote", metavar="ROBOT",
+        help="robot whose agent runs elsewhere (repeatable; start it with python -m vsform.runtime.agent)",
     )] = None,
-    run_id: Annotated[str | None, typer.Option("--run-id", help="run id in the key expressions [default: "
-                                               "<name>-<random>]")] = None,
-    command_timeout: Annotated[float | None, typer.Option("--command-timeout", help="the world stops a robot "
-                                                          "without a command for this long [s] (default: 5 "
-                                                          "sample periods)")] = None,
+    run_id: Annotated[str | None, typer.Option("--run-id", metavar="ID", help="run id in the key expressions "
+                                               "(default NAME-RANDOM)", show_default=False)] = None,
+    command_timeout: Annotated[float | None, typer.Option("--command-timeout", metavar="SECONDS", help="the world "
+                                                          "stops a robot without a command for this long (default: "
+                                                          "5 sample periods)", show_default=False)] = None,
     kill: Annotated[list[str] | None, typer.Option("--kill", metavar="ROBOT@TIME", help="fault: that robot's "
                                                    "agent kills itself (SIGKILL) at that time (repeatable)")] = None,
     join: Annotated[list[str] | None, typer.Option("--join", metavar="ROBOT@TIME", help="fault: that robot's "
                                                    "agent starts only at that time (repeatable)")] = None,
-    force: Annotated[bool, typer.Option("--force", help="replace an existing non-empty output directory")] = False,
+    force: Annotated[bool, typer.Option("--force", help="write into an existing non-empty directory: replace "
+                                        "the files a run writes, keep every other file")] = False,
     figures: Annotated[bool, typer.Option("--figures/--no-figures", help="draw figures/*.png")] = True,
     html_report: Annotated[bool, typer.Option("--report", help="also write report.html (needs the extra \\[viewer])")]
     = False,
@@ -655,6 +743,9 @@ def launch_command(
     Writes what `vsform run` writes (result.nc, trajectory.csv, index.csv, summary.json, scenario.yaml,
     figures/) plus runtime.json (events and counters), launch.json and logs/. Ctrl-C stops the run and
     writes what was recorded (exit 130). Needs the runtime extra (eclipse-zenoh).
+
+    Exit codes as for `vsform run` (summary.json's "outcome"), and 1 when the deployment stopped before the
+    duration ("incomplete").
     """
 
     def body() -> int:
@@ -668,9 +759,11 @@ def launch_command(
                                 faults=Faults(kill=_robot_times(kill, "--kill"), join=_robot_times(join, "--join")))
         check_launchable(sc, options)
         target = out if out is not None else Path("runs") / f"{sc.name}-launch"
-        _check_target(target, force)
+        check_target(target, force)
         report = check(sc)
-        with _terminate_as_interrupt(), atomic_directory(target, force) as tmp:
+        _warn_before(report)
+        replacement = Replacement()
+        with terminate_as_interrupt(), atomic_directory(target, force, RUN_OWNS, replacement) as tmp:
             bar = LazyProgress(f"launching {sc.name} ({clock})")
 
             def started(pids: dict[str, int]) -> None:
@@ -688,7 +781,11 @@ def launch_command(
                 raise SimulationError("the run ended before its first output sample; nothing was recorded "
                                       f"(see {target}/logs/)")
             result = load_result(tmp / "result.nc")
-            summary = run_summary(result, report, str(scenario), overrides, outcome.wall_s)
+            verdict = assess(result, report, complete=outcome.complete)
+            if outcome.interrupted:
+                verdict = replace(verdict, exit_code=130)
+            summary = {**verdict.summary_fields(), **run_summary(result, report, str(scenario), overrides,
+                                                                 outcome.wall_s)}
             summary["runtime"] = {"clock": clock, "run": outcome.run, "complete": outcome.complete,
                                   "interrupted": outcome.interrupted, "hub": outcome.hub,
                                   "returncodes": outcome.returncodes}
@@ -696,16 +793,24 @@ def launch_command(
         fi = summary["formation_index"]
         state = "complete" if outcome.complete else f"stopped at t = {result.t[-1]:g} s"
         out_console.print(f"{sc.name}: {result.n_robots} agents over Zenoh ({clock}), {state}, in "
-                          f"{outcome.wall_s:.1f} s; I peak {fi['peak']:.4g} m², final {fi['final']:.4g} m²",
+                          f"{outcome.wall_s:.1f} s; I peak {fi['peak']:.4g} m², final {fi['final']:.4g} m²"
+                          f"{_bound_text(verdict)}",
                           highlight=False, soft_wrap=True)
-        out_console.print(f"wrote {target}/", highlight=False, soft_wrap=True)
-        return 130 if outcome.interrupted else 0
+        if not outcome.interrupted:
+            _report_outcome(verdict, report)
+        _kept(replacement, target)
+        tail = "" if verdict.exit_code in (0, 130) else f' (outcome "{verdict.outcome}" in summary.json; exit 1)'
+        out_console.print(f"wrote {target}/{tail}", highlight=False, soft_wrap=True)
+        return verdict.exit_code
 
     guarded(body)
 
 
 def run_cli() -> None:  # pragma: no cover - console entry point helper
     app(prog_name="vsform")
+
+
+app.command("tune", cls=Command)(tune)  # the command lives in cli/tune.py
 
 
 if __name__ == "__main__":  # pragma: no cover

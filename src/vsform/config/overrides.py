@@ -7,6 +7,7 @@ import difflib
 import re
 import typing
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import yaml
@@ -83,6 +84,25 @@ def _coerce(value_text: str, ann: Any, where: str) -> Any:
     return value
 
 
+@dataclass(frozen=True)
+class OverrideTrace:
+    """Where one ``--set`` landed: its text, the path it set as messages write it (``robots[4].pose``,
+    1-based, names resolved), and the first item or mapping it created, if it added one (``robots[4]``
+    for an appended robot; ``network`` when the scenario had none)."""
+
+    text: str
+    path: str
+    added: str | None = None
+
+
+def trace_overrides(
+    data: dict[str, Any], overrides: Sequence[str], model: type[BaseModel] | None = None
+) -> list[OverrideTrace]:
+    """Where each of ``overrides`` lands in ``data`` (see :class:`OverrideTrace`); raises as
+    :func:`apply_overrides` does."""
+    return _apply(data, overrides, model)[1]
+
+
 def apply_overrides(
     data: dict[str, Any], overrides: Sequence[str], model: type[BaseModel] | None = None
 ) -> dict[str, Any]:
@@ -98,14 +118,22 @@ def apply_overrides(
     ScenarioError
         Naming the override, if its path does not fit the data.
     """
+    return _apply(data, overrides, model)[0]
+
+
+def _apply(
+    data: dict[str, Any], overrides: Sequence[str], model: type[BaseModel] | None = None
+) -> tuple[dict[str, Any], list[OverrideTrace]]:
     model = model or Scenario
     out = copy.deepcopy(data)
+    traces: list[OverrideTrace] = []
     for text in overrides:
         parts, value_text = parse_override(text)
         where = f"--set {_short(text)}"
         cur: Any = out
         ann: Any = model
         user: list[Any] = []
+        added: str | None = None
         for k, part in enumerate(parts):
             last = k == len(parts) - 1
             if isinstance(cur, list):
@@ -125,6 +153,8 @@ def apply_overrides(
                                             f"index in 1..{len(cur)} (or {len(cur) + 1} to append)")
                 ann, _ = _descend(ann, idx) if ann is not None else (None, False)
                 user.append(idx)
+                if idx == len(cur) and added is None:
+                    added = format_path(user)
                 if last:
                     value = _coerce(value_text, ann, where)
                     if idx == len(cur):
@@ -147,17 +177,42 @@ def apply_overrides(
                 else:
                     if part not in cur or cur[part] is None:
                         cur[part] = {} if isinstance(parts[k + 1], str) else []
+                        if added is None:
+                            added = format_path(user)
                     cur = cur[part]
             else:
                 raise ScenarioError(f"{where}: {format_path(user)} is {_short(cur)}, which has no "
                                     f"{'item' if isinstance(part, int) else 'key'} {part!r}")
-    return out
+        traces.append(OverrideTrace(text, format_path(user), added))
+    return out, traces
 
 
-def _blame(lines: str, overrides: Sequence[str], source: str) -> str:
-    """Add ``(from --set ...)`` to the error lines whose field an override set."""
+def _under(field: str, prefix: str) -> bool:
+    """Whether the message path ``field`` is ``prefix`` or lies below it."""
+    return field == prefix or field.startswith((prefix + ".", prefix + "["))
+
+
+def _blame(lines: str, overrides: Sequence[str], source: str, traces: Sequence[OverrideTrace] | None = None) -> str:
+    """Add ``(from --set ...)`` to the error lines whose field an override set, and ``(robots[4] was added by
+    --set ...)`` to those below an item or mapping that an override created (``traces``: where each
+    override landed, :func:`trace_overrides`; without them fields are matched ignoring list indices)."""
     if not overrides:
         return lines
+    if traces is not None:
+        out = []
+        for line in lines.split("\n"):
+            rest = line[len(source) + 2:] if line.startswith(source + ": ") else line
+            field = rest.split(": ", 1)[0]
+            note = ""
+            for t in reversed(traces):  # the last override to touch a field wins, as it does when applied
+                if _under(field, t.path) or _under(t.path, field):
+                    note = f" (from --set {_short(t.text)})"
+                    break
+                if t.added is not None and _under(field, t.added):  # e.g. a robot appended by --set
+                    note = f" ({t.added} was added by --set {_short(t.text)})"
+                    break
+            out.append(line + note)
+        return "\n".join(out)
     paths = []
     for text in overrides:
         try:

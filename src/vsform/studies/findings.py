@@ -21,6 +21,22 @@ class Finding:
     source: str
     measured: dict[str, Any] = field(default_factory=dict)
     holds: bool = False
+    criterion: str = ""
+    """How the verdict is reached from the measured numbers, in words."""
+    threshold: dict[str, Any] = field(default_factory=dict)
+    """The numbers the measured ones are compared with (named as in ``criterion``)."""
+
+    @property
+    def verdict(self) -> str:
+        """``"holds"`` or ``"does not hold"``."""
+        return "holds" if self.holds else "does not hold"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The finding as stored in findings.json: id, claim, source, criterion, threshold, measured numbers,
+        verdict (and ``holds`` as a boolean)."""
+        return {"id": self.id, "claim": self.claim, "source": self.source, "criterion": self.criterion,
+                "threshold": dict(self.threshold), "measured": dict(self.measured), "verdict": self.verdict,
+                "holds": self.holds}
 
     def summary(self) -> str:
         parts = []
@@ -33,6 +49,19 @@ def _before(r: Result, t_p: float) -> int:
     return int(np.searchsorted(r.t, t_p) - 1)
 
 
+CONVERGED_RATIO = 1e-2
+"""A convergence finding holds when I just before the perturbation is below this share of its early peak."""
+
+REACT_FACTOR = 10.0
+REACT_SIZE_FRACTION = 0.01
+"""A robot reacts when its largest error after the perturbation exceeds REACT_FACTOR times its error just
+before and REACT_SIZE_FRACTION of the formation's size."""
+
+STILL_SIZE_FRACTION = 1e-4
+"""A robot does not react when its path after the perturbation stays within this share of the formation's
+size of its path in the same run without the perturbation (integration error)."""
+
+
 def converge_finding(fid: str, label: str, r: Result, source: str) -> Finding:
     """Robots converge to the shape before the perturbation: I falls to < 1 % of its early peak."""
     t_p, _ = first_perturbation(r)
@@ -43,7 +72,9 @@ def converge_finding(fid: str, label: str, r: Result, source: str) -> Finding:
     err = float(tracking_error_norm(r)[k].max())
     return Finding(fid, f"{label}: the robots converge to the triangle before the perturbation", source,
                    {"I_peak_before": i_peak, "I_just_before": float(idx[k]), "ratio": ratio,
-                    "max_tracking_error_just_before_m": err}, bool(ratio < 1e-2))
+                    "max_tracking_error_just_before_m": err}, bool(ratio < CONVERGED_RATIO),
+                   f"ratio = I just before the perturbation / peak of I before it < {CONVERGED_RATIO:g}",
+                   {"ratio_below": CONVERGED_RATIO})
 
 
 def react_finding(fid: str, label: str, r: Result, source: str, robots: list[int], should_react: bool,
@@ -67,17 +98,27 @@ def react_finding(fid: str, label: str, r: Result, source: str, robots: list[int
             post = float(e[after, i].max())
             measured[f"robot{i + 1}_error_before_m"] = pre
             measured[f"robot{i + 1}_max_error_after_m"] = post
-            verdicts.append(post > 10 * pre and post > 0.01 * _side(r))
+            verdicts.append(post > REACT_FACTOR * pre and post > REACT_SIZE_FRACTION * _side(r))
         else:
             if baseline is None:
                 raise ValueError("a non-reaction finding needs the unperturbed baseline run")
             dev = float(np.linalg.norm(r.pose[after, i, :2] - baseline.pose[after, i, :2], axis=-1).max())
             measured[f"robot{i + 1}_max_deviation_from_unperturbed_run_m"] = dev
-            verdicts.append(dev < 1e-4 * _side(r))
+            verdicts.append(dev < STILL_SIZE_FRACTION * _side(r))
     who = " and ".join(f"robot {i + 1}" for i in robots)
     claim = (f"{label}: after the perturbation {who} leave their trajectories to keep the shape" if should_react
              else f"{label}: {who} {'does' if len(robots) == 1 else 'do'} not react to the perturbation")
-    return Finding(fid, claim, source, measured, all(verdicts))
+    size = _side(r)
+    if should_react:
+        criterion = (f"for each robot: max error after the perturbation > {REACT_FACTOR:g} x its error just before, "
+                     f"and > {REACT_SIZE_FRACTION:g} x the formation's size")
+        threshold = {"factor_over_error_before": REACT_FACTOR, "formation_size_m": size,
+                     "min_error_after_m": REACT_SIZE_FRACTION * size}
+    else:
+        criterion = (f"for each robot: max distance after the perturbation from its path in the same run without "
+                     f"the perturbation < {STILL_SIZE_FRACTION:g} x the formation's size")
+        threshold = {"formation_size_m": size, "max_deviation_m": STILL_SIZE_FRACTION * size}
+    return Finding(fid, claim, source, measured, all(verdicts), criterion, threshold)
 
 
 def _side(r: Result) -> float:
@@ -129,7 +170,9 @@ def larger_finding(fid: str, claim: str, source: str, t: np.ndarray, i_small: np
         f"integral_I_{a}": float(np.trapezoid(i_small[mask], t[mask])) if n > 1 else 0.0,
         f"integral_I_{b}": float(np.trapezoid(i_large[mask], t[mask])) if n > 1 else 0.0,
     }
-    return Finding(fid, claim, source, measured, bool(n > 0 and share >= SHARE_MIN))
+    return Finding(fid, claim, source, measured, bool(n > 0 and share >= SHARE_MIN),
+                   f"share of the samples of the window where I_{b} > I_{a} >= {SHARE_MIN:g}",
+                   {"min_share": SHARE_MIN})
 
 
 def decay_finding(fid: str, claim: str, source: str, t: np.ndarray, i_fast: np.ndarray, i_slow: np.ndarray,
@@ -157,7 +200,9 @@ def decay_finding(fid: str, claim: str, source: str, t: np.ndarray, i_fast: np.n
         f"half_life_{a}_s": time_below(t, i_fast, 0.5, lo, hi),
         f"half_life_{b}_s": time_below(t, i_slow, 0.5, lo, hi),
     }
-    return Finding(fid, claim, source, measured, bool(rec_a < rec_b and rate_a > rate_b))
+    return Finding(fid, claim, source, measured, bool(rec_a < rec_b and rate_a > rate_b),
+                   f"time_to_5pct_of_peak_{a} < time_to_5pct_of_peak_{b} and decay_rate_{a} > decay_rate_{b} "
+                   f"(both must agree)", {"peak_fraction": PEAK_END_FRACTION})
 
 
 def compare_finding(fid: str, label: str, conn: Result, disc: Result, source: str,

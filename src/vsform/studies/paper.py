@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +20,7 @@ from vsform.io import atomic_path
 from vsform.result import Result, first_perturbation
 from vsform.sim.run import simulate
 from vsform.studies.cases import CASES, scenario, scenario_dir, section4, section5
-from vsform.studies.experiment import run_experiment
+from vsform.studies.experiment import mujoco_available, run_experiment
 from vsform.studies.findings import (  # re-exported: public as vsform.paper.*
     BASELINES,
     PEAK_END_FRACTION,
@@ -51,42 +51,92 @@ FIGURES = {
 
 
 
-def write_figures(results: dict[str, Result], out: Path) -> list[Path]:
-    """The analogues of Figures 5-10 and 12-13 as PNG files in ``out``."""
+def write_figures(results: dict[str, Result], out: Path, *, formats: tuple[str, ...] = ("png",)) -> list[Path]:
+    """The analogues of Figures 5-10 and 12-13 in ``out``, named as in :data:`FIGURES`, in every one of
+    ``formats`` (PNG, PDF, SVG: :func:`vsform.views.style.figure_formats`); returns the files written."""
 
-    paths = []
+    titles = {
+        "05": "Figure 5 analogue: robot paths, kinematic law (16), connected graph",
+        "06": "Figure 6 analogue: robot paths, kinematic law (16), disconnected graph",
+        "07": "Figure 7 analogue: formation index $I(t)$, Eq. (43), kinematic law (16)",
+        "08": "Figure 8 analogue: robot paths, dynamic law (36), connected graph",
+        "09": "Figure 9 analogue: robot paths, dynamic law (36), disconnected graph",
+        "10": "Figure 10 analogue: formation index $I(t)$, Eq. (43), dynamic law (36)",
+        "12": "Figure 12 analogue: robot paths, trajectory (45)–(46) of the experiment, ideal robots",
+        "13": "Figure 13 analogue: formation index $I(t)$, Eq. (43), trajectory (45)–(46), ideal robots",
+    }
+    paths: list[Path] = []
     for law, (fc, fd, fi) in {"kinematic": ("05", "06", "07"), "dynamic": ("08", "09", "10")}.items():
         conn, disc = results[f"{law}-connected"], results[f"{law}-disconnected"]
         t_p, _ = first_perturbation(conn)
         for key, r, num in ((f"{law}-connected", conn, fc), (f"{law}-disconnected", disc, fd)):
-            fig = plot.paths_figure(r, zoom=(t_p - 5.0, t_p + 25.0), title=FIGURES[f"fig{num}-{key}-paths.png"],
+            fig = plot.paths_figure(r, zoom=(t_p - 5.0, t_p + 25.0), title=titles[num],
                                     shapes_at=(0.0, t_p - 0.1, t_p, t_p + 10.0))
-            paths.append(plot.save_figure(fig, out / f"fig{num}-{key}-paths.png"))
-        fig = plot.index_figure({"disconnected": disc, "connected": conn}, title=FIGURES[f"fig{fi}-{law}-index.png"])
-        paths.append(plot.save_figure(fig, out / f"fig{fi}-{law}-index.png"))
+            paths += plot.write_figure(fig, out / f"fig{num}-{key}-paths.png", formats)
+        fig = plot.index_figure({"disconnected graph": disc, "connected graph": conn}, title=titles[fi])
+        paths += plot.write_figure(fig, out / f"fig{fi}-{law}-index.png", formats)
     ec, eu = results["experiment-coupled"], results["experiment-uncoupled"]
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
-    plot.draw_paths(eu, axes[0], shapes_at=(0.0, 29.9, 30.0, 40.0))
-    axes[0].set_title("(a) uncoupled")
-    plot.draw_paths(ec, axes[1], shapes_at=(0.0, 29.9, 30.0, 40.0), legend=False)
-    axes[1].set_title("(b) coupled (Figure 3(a))")
-    fig.suptitle(FIGURES["fig12-experiment-paths.png"])
-    fig.tight_layout()
-    paths.append(plot.save_figure(fig, out / "fig12-experiment-paths.png"))
-    fig = plot.index_figure({"uncoupled": eu, "coupled": ec}, title=FIGURES["fig13-experiment-index.png"])
-    paths.append(plot.save_figure(fig, out / "fig13-experiment-index.png"))
+    t_p, _ = first_perturbation(ec)
+    fig = plot.paths_comparison_figure(
+        {"disconnected graph (uncoupled)": eu, "connected graph": ec}, title=titles["12"],
+        shapes_at=(0.0, t_p - 0.1, t_p, t_p + 10.0))
+    paths += plot.write_figure(fig, out / "fig12-experiment-paths.png", formats)
+    fig = plot.index_figure({"disconnected graph (uncoupled)": eu, "connected graph": ec}, title=titles["13"])
+    paths += plot.write_figure(fig, out / "fig13-experiment-index.png", formats)
     return paths
 
 
 @dataclass(frozen=True)
 class PaperRun:
-    """What :func:`run_paper` produced: the six ideal results, the findings and the E-Puck study."""
+    """What :func:`run_paper` produced: the six ideal results, the findings, the E-Puck study and what was
+    skipped."""
 
     results: dict[str, Result]
     findings: list[Finding]
     experiment: Any = None  # vsform.studies.experiment.ExperimentReport, or None when not run
+    skipped: tuple[Skipped, ...] = field(default=())
+
+
+FINDINGS_VERSION = 2
+"""Version of findings.json's layout: 2 is an object (version, summary, findings, skipped); 1 was a bare
+list of the findings."""
+
+MUJOCO_HINT = ('pip install "vsform[physics]" (from a checkout: pip install ".[physics]"), then run '
+               "vsform paper again")
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A part of the study that was not run, why, and how to get it."""
+
+    what: str
+    why: str
+    how: str
+
+    def text(self) -> str:
+        return f"skipped {self.what}: {self.why}; to run them: {self.how}"
+
+
+def findings_document(found: list[Finding], skipped: tuple[Skipped, ...] = ()) -> dict[str, Any]:
+    """findings.json: ``{"version", "summary": {"held", "measured", "not_held"}, "findings": [...],
+    "skipped": [...]}``, each finding with its criterion, threshold, measured numbers and verdict
+    (:meth:`Finding.to_dict`)."""
+    return {
+        "version": FINDINGS_VERSION,
+        "summary": {"held": sum(f.holds for f in found), "measured": len(found),
+                    "not_held": [f.id for f in found if not f.holds]},
+        "findings": [f.to_dict() for f in found],
+        "skipped": [{"what": s.what, "why": s.why, "how": s.how} for s in skipped],
+    }
+
+
+def skipped_parts(experiment: bool, mujoco: bool) -> tuple[Skipped, ...]:
+    """What :func:`run_paper` leaves out on this installation."""
+    if experiment and not mujoco:
+        return (Skipped("the Section-5 experiment's MuJoCo cases (experiment-epuck/mujoco-uncoupled, "
+                        "experiment-epuck/mujoco-coupled)",
+                        "mujoco is not installed (the light core, pip install .)", MUJOCO_HINT),)
+    return ()
 
 
 def run_paper(
@@ -96,9 +146,11 @@ def run_paper(
     experiment: bool = True,
 ) -> PaperRun:
     """Run the six cases, write ``out/<case>/{trajectory,index}.csv`` and ``result.nc``, the figures and
-    ``out/findings.json``; then (``experiment``) the Section-5 experiment with E-Puck robots in the loop
-    (sampled control, camera noise and latency, wheel limits and quantisation, ideal plant and MuJoCo)
-    into ``out/experiment-epuck`` (see :func:`vsform.studies.experiment.run_experiment`).
+    ``out/findings.json`` (:func:`findings_document`); then (``experiment``) the Section-5 experiment with
+    E-Puck robots in the loop (sampled control, camera noise and latency, wheel limits and quantisation,
+    ideal plant and, when mujoco is installed, MuJoCo) into ``out/experiment-epuck`` (see
+    :func:`vsform.studies.experiment.run_experiment`). What was left out (the MuJoCo cases without
+    mujoco) is in ``PaperRun.skipped`` and findings.json's ``skipped``.
 
     ``simulate_case(name, scenario)`` runs one case (default :func:`vsform.sim.integrate.simulate`); the
     command line passes one that shows progress.
@@ -119,27 +171,31 @@ def run_paper(
             baselines[case] = run(f"{case} (unperturbed)", sc.model_copy(update={"perturbations": []}))
     write_figures(results, out)
     found = findings(results, baselines)
+    use_mujoco = experiment and mujoco_available()
+    skipped = skipped_parts(experiment, use_mujoco)
     with atomic_path(out / "findings.json") as tmp:
-        tmp.write_text(json.dumps([asdict(f) for f in found], indent=2, default=float) + "\n")
+        tmp.write_text(json.dumps(findings_document(found, skipped), indent=2, default=float) + "\n")
     report = None
     if experiment:
-
-        report = run_experiment(out / "experiment-epuck", simulate_case=simulate_case)
-    return PaperRun(results, found, report)
+        report = run_experiment(out / "experiment-epuck", simulate_case=simulate_case, mujoco=use_mujoco)
+    return PaperRun(results, found, report, skipped)
 
 
 __all__ = [
     "BASELINES",
     "CASES",
     "FIGURES",
-    "Finding",
+    "FINDINGS_VERSION",
     "PEAK_END_FRACTION",
-    "PaperRun",
     "SHARE_MIN",
+    "Finding",
+    "PaperRun",
+    "Skipped",
     "compare_finding",
     "converge_finding",
     "decay_finding",
     "findings",
+    "findings_document",
     "larger_finding",
     "peak_window",
     "react_finding",
@@ -149,5 +205,6 @@ __all__ = [
     "section4",
     "section5",
     "share_larger",
+    "skipped_parts",
     "write_figures",
 ]

@@ -142,7 +142,11 @@ def _lsoda(
         )
     ok = info["message"] == "Integration successful."
     ys = ys[1:] if prepend else ys
-    t_done = float(np.max(info["tcur"], initial=t_a))  # entries after a failure are not written
+    # After a failure odeint leaves the later entries of tcur unwritten (garbage, not zeros): only values
+    # inside the span are times it reached.
+    tcur = np.asarray(info["tcur"], dtype=float)
+    reached = tcur[np.isfinite(tcur) & (tcur >= t_a) & (tcur <= t_b)]
+    t_done = float(np.max(reached, initial=t_a))
     return _Solution(t=t_eval if ok else np.array([t_done]), y=ys.T, status=0 if ok else -1,
                      message=str(info["message"]), nfev=int(info["nfe"][-1]), njev=int(info["nje"][-1]))
 
@@ -154,6 +158,8 @@ def _diagnose(system: System, t: float) -> str:
             d = system.formation.desired(np.array([t]))
     except SimulationError as exc:
         return f" ({exc})"
+    except (ValueError, ArithmeticError, MemoryError):  # the diagnosis must never hide the solver's failure
+        return ""
     i = int(np.argmax(d.v[0]))
     v_max = float(d.v[0, i])
     if v_max > 1e3:

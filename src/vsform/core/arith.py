@@ -9,7 +9,8 @@ both, a function here
 * takes and returns floats, or numpy arrays that broadcast (one robot, or all robots and times);
 * uses only ``+ - * /``, ``np.sqrt`` and calls to the other functions of this module: no Python objects,
   no containers, no branches on values (a ``bool`` flag known at the call site is allowed: it selects
-  what is computed, and the compiler folds it away);
+  what is computed, and the compiler folds it away; it returns early rather than reassigning a
+  variable in a branch, which numba's inliner warns about);
 * receives every sine, cosine and ``atan2`` from its caller, as arguments or by returning the vector
   whose ``atan2`` is wanted: the simulator takes them from numpy, the compiled engine from
   :mod:`vsform.engine.fastmath` (branch-free, so that its loops over robots vectorise).
@@ -23,12 +24,12 @@ This module imports nothing but numpy, and nothing of vsform, so that every laye
 
 from __future__ import annotations
 
-from typing import TypeAlias
+from typing import TypeVar
 
 import numpy as np
 
-#: A float or a numpy array: every function is elementwise.
-F: TypeAlias = "float | np.ndarray"
+#: A float (one robot, compiled) or a numpy array (many, numpy): every function is elementwise.
+F = TypeVar("F", float, np.ndarray)
 
 # ---------------------------------------------------------------------------------------------------
 # Desired motion of robot i, Eqs. (12)-(13).
@@ -46,7 +47,7 @@ def rotated_place_rates(
     ----------
     w, dw, ddw : omega_vc [rad/s] and its derivatives of orders 1, 2
     p0x .. p3y : p_i and its derivatives of orders 1..3 [m, m/s, ...], VC body frame
-    third : also q3 (for the third derivative, which the dynamic law needs); else q3 = (0, 0)
+    third : also q3 (for the third derivative, which the dynamic law needs); else q3 = (0.0, 0.0)
 
     Returns
     -------
@@ -58,15 +59,14 @@ def rotated_place_rates(
     dq1y = p2y + dw * p0x + w * p1x
     q2x = dq1x + w * (-q1y)
     q2y = dq1y + w * q1x
-    q3x = 0.0
-    q3y = 0.0
-    if third:
-        ddq1x = p3x + ddw * (-p0y) + 2.0 * dw * (-p1y) + w * (-p2y)
-        ddq1y = p3y + ddw * p0x + 2.0 * dw * p1x + w * p2x
-        dq2x = ddq1x + dw * (-q1y) + w * (-dq1y)
-        dq2y = ddq1y + dw * q1x + w * dq1x
-        q3x = dq2x + w * (-q2y)
-        q3y = dq2y + w * q2x
+    if not third:
+        return q1x, q1y, q2x, q2y, 0.0, 0.0  # type: ignore[return-value]  # 0.0: zeros of any shape
+    ddq1x = p3x + ddw * (-p0y) + 2.0 * dw * (-p1y) + w * (-p2y)
+    ddq1y = p3y + ddw * p0x + 2.0 * dw * p1x + w * p2x
+    dq2x = ddq1x + dw * (-q1y) + w * (-dq1y)
+    dq2y = ddq1y + dw * q1x + w * dq1x
+    q3x = dq2x + w * (-q2y)
+    q3y = dq2y + w * q2x
     return q1x, q1y, q2x, q2y, q3x, q3y
 
 
@@ -87,6 +87,24 @@ def desired_point(ax: F, ay: F, c: F, s: F, qx: F, qy: F) -> tuple[F, F]:
     (x, y), world frame.
     """
     return ax + (c * qx - s * qy), ay + (s * qx + c * qy)
+
+
+def body_frame(ax: F, ay: F, c: F, s: F) -> tuple[F, F]:
+    """A world-frame vector in a body frame of heading theta: R(theta)^T a.
+
+    The VC's velocity in its own frame (the heading (13) needs it, :func:`heading_vector`), and each
+    robot's position error in its own frame (14).
+
+    Parameters
+    ----------
+    ax, ay : the vector, world frame
+    c, s : cos theta, sin theta
+
+    Returns
+    -------
+    (c ax + s ay, -s ax + c ay).
+    """
+    return c * ax + s * ay, -s * ax + c * ay
 
 
 def heading_vector(ux: F, uy: F, q1x: F, q1y: F) -> tuple[F, F]:
@@ -121,7 +139,7 @@ def desired_motion(
     c, s : cos theta_vc, sin theta_vc
     ux, uy : R(theta_vc)^T dr_vc/dt [m/s]
     p0x .. p3y : the place p_i and its derivatives of orders 1..3, VC body frame
-    third : also the third derivative (the dynamic law); else it is returned as (0, 0)
+    third : also the third derivative (the dynamic law); else it is returned as (0.0, 0.0)
 
     Returns
     -------
@@ -132,11 +150,10 @@ def desired_motion(
     x_d, y_d = desired_point(x_vc, y_vc, c, s, p0x, p0y)
     dx, dy = desired_point(dx_vc, dy_vc, c, s, q1x, q1y)
     ddx, ddy = desired_point(ddx_vc, ddy_vc, c, s, q2x, q2y)
-    dddx = 0.0
-    dddy = 0.0
-    if third:
-        dddx, dddy = desired_point(dddx_vc, dddy_vc, c, s, q3x, q3y)
     hx, hy = heading_vector(ux, uy, q1x, q1y)
+    if not third:
+        return x_d, y_d, dx, dy, ddx, ddy, 0.0, 0.0, hx, hy  # type: ignore[return-value]  # as above
+    dddx, dddy = desired_point(dddx_vc, dddy_vc, c, s, q3x, q3y)
     return x_d, y_d, dx, dy, ddx, ddy, dddx, dddy, hx, hy
 
 
@@ -152,7 +169,7 @@ def desired_velocity(dx: F, dy: F, ddx: F, ddy: F, dddx: F, dddy: F, rates: bool
     Parameters
     ----------
     dx .. dddy : derivatives of orders 1..3 of (x_di, y_di) (:func:`desired_motion`)
-    rates : compute dv_di, domega_di (the dynamic law); else they are returned as 0
+    rates : compute dv_di, domega_di (the dynamic law); else they are returned as 0.0
 
     Returns
     -------
@@ -162,12 +179,11 @@ def desired_velocity(dx: F, dy: F, ddx: F, ddy: F, dddx: F, dddy: F, rates: bool
     v = np.sqrt(speed2)
     cross = ddy * dx - ddx * dy
     omega = cross / speed2
-    dv = 0.0
-    domega = 0.0
-    if rates:
-        dot = dx * ddx + dy * ddy
-        dv = dot / v
-        domega = ((dddy * dx - dddx * dy) * speed2 - 2.0 * cross * dot) / (speed2 * speed2)
+    if not rates:
+        return v, omega, 0.0, 0.0  # type: ignore[return-value]  # as above
+    dot = dx * ddx + dy * ddy
+    dv = dot / v
+    domega = ((dddy * dx - dddx * dy) * speed2 - 2.0 * cross * dot) / (speed2 * speed2)
     return v, omega, dv, domega
 
 
@@ -191,9 +207,8 @@ def body_error(x_d: F, y_d: F, theta_d: F, x: F, y: F, theta: F, c: F, s: F) -> 
     -------
     (xe, ye, thetae) [m, m, rad].
     """
-    ex = x_d - x
-    ey = y_d - y
-    return c * ex + s * ey, -s * ex + c * ey, theta_d - theta
+    xe, ye = body_frame(x_d - x, y_d - y, c, s)
+    return xe, ye, theta_d - theta
 
 
 def error_rate(xe: F, ye: F, ce: F, se: F, v: F, omega: F, v_d: F, omega_d: F) -> tuple[F, F, F]:
@@ -297,9 +312,39 @@ def formation_forces(
     return mass * (dv_bar + c_vx * xe - c_vv * ve), inertia * (domega_bar - c_omega * omegae)
 
 
+def dynamic_formation_law(
+    v_d: F, omega_d: F, dv_d: F, domega_d: F, s_x: F, s_y: F, s_theta: F, r_x: F, r_y: F, r_theta: F,
+    xe: F, v: F, omega: F, c_vx: F, c_vv: F, c_omega: F, mass: F, inertia: F,
+) -> tuple[F, F, F, F]:
+    """The dynamic formation law from the coupled sums: (30), the exact rates of (30), (31) and (36).
+
+    :func:`formation_velocities` gives v_bar, omega_bar (30); :func:`formation_velocity_rates` their
+    exact rates; :func:`velocity_errors` ve, omegae (31); :func:`formation_forces` F, tau (36).
+
+    Parameters
+    ----------
+    v_d, omega_d, dv_d, domega_d : desired speed, turn rate and their rates (13)
+    s_x, s_y, s_theta : coupled sums of the errors (14)
+    r_x, r_y, r_theta : coupled sums of the error rates (33)
+    xe : error (14) [m]
+    v, omega : the robot's speed and turn rate, states of (29)
+    c_vx, c_vv, c_omega : gains of (36)
+    mass, inertia : m_i [kg], J_i [kg m^2]
+
+    Returns
+    -------
+    (v_bar, omega_bar, F, tau) [m/s, rad/s, N, N m].
+    """
+    v_bar, omega_bar = formation_velocities(v_d, omega_d, s_x, s_y, s_theta)
+    dv_bar, domega_bar = formation_velocity_rates(dv_d, omega_d, domega_d, s_y, r_x, r_y, r_theta)
+    ve, omegae = velocity_errors(v, omega, v_bar, omega_bar)
+    force, torque = formation_forces(dv_bar, domega_bar, xe, ve, omegae, c_vx, c_vv, c_omega, mass, inertia)
+    return v_bar, omega_bar, force, torque
+
+
 #: Every function of this module: the engine has numba compile each of them (:func:`vsform.engine._jit.jitable`).
 FUNCTIONS = (
-    rotated_place_rates, desired_point, heading_vector, desired_motion, desired_velocity,
+    rotated_place_rates, desired_point, body_frame, heading_vector, desired_motion, desired_velocity,
     body_error, error_rate,
-    formation_velocities, formation_velocity_rates, velocity_errors, formation_forces,
+    formation_velocities, formation_velocity_rates, velocity_errors, formation_forces, dynamic_formation_law,
 )

@@ -16,6 +16,7 @@ import numpy as np
 import sympy as sp
 
 from vsform.angle import AngleContinuation
+from vsform.core import arith
 from vsform.core.reference import Reference
 from vsform.errors import ScenarioError, SimulationError
 from vsform.expr import TimeFunction
@@ -99,11 +100,6 @@ class DesiredMotion:
         return self.pos[0, ..., 1]
 
 
-def _perp(q: np.ndarray) -> np.ndarray:
-    """J q with J = [[0, -1], [1, 0]] on the last axis: d/dt R(theta) = omega R J."""
-    return np.stack([-q[..., 1], q[..., 0]], axis=-1)
-
-
 class Formation:
     """A virtual structure: a VC trajectory and a shape. Computes the desired motion (12)-(13).
 
@@ -128,17 +124,21 @@ class Formation:
         ref = self.reference.sample(t)
         p = self.shape(t)
         th = ref.theta
-        c, s = np.cos(th[0]), np.sin(th[0])
-        # Velocity of robot i in the VC frame: R^T dr_vc + dp + omega J p.
+        # The VC's velocity in its own frame, R^T dr_vc/dt; robot i's adds q1 (arith.heading_vector).
         dr = ref.pos[1]
-        u_vc = np.stack([c * dr[:, 0] + s * dr[:, 1], -s * dr[:, 0] + c * dr[:, 1]], axis=-1)
+        u_vc = np.stack(arith.body_frame(dr[:, 0], dr[:, 1], np.cos(th[0]), np.sin(th[0])), axis=-1)
         return ref, p, u_vc
 
     def _relative_heading(self, t: np.ndarray) -> np.ndarray:
+        """theta_di - theta_vc, wrapped (n_t, N): atan2 of the heading vector of Eqs. (12)-(13)."""
         ref, p, u_vc = self._body_velocity(t)
-        w = ref.theta[1][:, None, None]
-        u = u_vc[:, None, :] + p[1] + w * _perp(p[0])
-        return np.arctan2(u[..., 1], u[..., 0])
+        th = ref.theta
+        w, dw, ddw = th[1][:, None], th[2][:, None], th[3][:, None]
+        q1x, q1y, _, _, _, _ = arith.rotated_place_rates(
+            w, dw, ddw, p[0, ..., 0], p[0, ..., 1], p[1, ..., 0], p[1, ..., 1], p[2, ..., 0], p[2, ..., 1],
+            p[3, ..., 0], p[3, ..., 1], False)
+        hx, hy = arith.heading_vector(u_vc[:, 0, None], u_vc[:, 1, None], q1x, q1y)
+        return np.arctan2(hy, hx)
 
     def continuation_table(self, t_max: float) -> tuple[np.ndarray, np.ndarray]:
         """The table (grid (n_g,), unwrapped relative headings (n_g, N)) that continues theta_di in time,
@@ -156,31 +156,19 @@ class Formation:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         ref, p, u_vc = self._body_velocity(t)
         th = ref.theta
-        w, dw, ddw = (th[k][:, None, None] for k in (1, 2, 3))
-        # d/dt (R q) = R (dq + omega J q): q1 = R^T (r_d - r_vc)', q2, q3 likewise (Eq. (12) differentiated).
-        p0, p1, p2, p3 = p[0], p[1], p[2], p[3]
-        q1 = p1 + w * _perp(p0)
-        dq1 = p2 + dw * _perp(p0) + w * _perp(p1)
-        ddq1 = p3 + ddw * _perp(p0) + 2 * dw * _perp(p1) + w * _perp(p2)
-        q2 = dq1 + w * _perp(q1)
-        dq2 = ddq1 + dw * _perp(q1) + w * _perp(dq1)
-        q3 = dq2 + w * _perp(q2)
-        c, s = np.cos(th[0])[:, None], np.sin(th[0])[:, None]
-
-        def rot(q: np.ndarray) -> np.ndarray:
-            return np.stack([c * q[..., 0] - s * q[..., 1], s * q[..., 0] + c * q[..., 1]], axis=-1)
-
+        r = ref.pos[:, :, None, :]  # (4, n_t, 1, 2): r_vc and its derivatives, against places (4, n_t, N, 2)
+        x_d, y_d, dx, dy, ddx, ddy, dddx, dddy, hx, hy = arith.desired_motion(
+            r[0, ..., 0], r[0, ..., 1], r[1, ..., 0], r[1, ..., 1],
+            r[2, ..., 0], r[2, ..., 1], r[3, ..., 0], r[3, ..., 1],
+            th[1][:, None], th[2][:, None], th[3][:, None], np.cos(th[0])[:, None], np.sin(th[0])[:, None],
+            u_vc[:, 0, None], u_vc[:, 1, None],
+            p[0, ..., 0], p[0, ..., 1], p[1, ..., 0], p[1, ..., 1],
+            p[2, ..., 0], p[2, ..., 1], p[3, ..., 0], p[3, ..., 1], True,
+        )
         pos = np.empty((4, t.size, self.n_robots, 2))
-        pos[0] = ref.pos[0][:, None, :] + rot(p0)
-        pos[1] = ref.pos[1][:, None, :] + rot(q1)
-        pos[2] = ref.pos[2][:, None, :] + rot(q2)
-        pos[3] = ref.pos[3][:, None, :] + rot(q3)
-
-        dx, dy = pos[1, ..., 0], pos[1, ..., 1]
-        ddx, ddy = pos[2, ..., 0], pos[2, ..., 1]
-        dddx, dddy = pos[3, ..., 0], pos[3, ..., 1]
-        speed2 = dx * dx + dy * dy
-        v = np.sqrt(speed2)
+        for k, (qx, qy) in enumerate(((x_d, y_d), (dx, dy), (ddx, ddy), (dddx, dddy))):
+            pos[k, ..., 0] = qx
+            pos[k, ..., 1] = qy
         finite = np.all(np.isfinite(pos[:3]), axis=(0, 3))  # (n_t, N): place, velocity, acceleration
         if not finite.all():
             k, i = np.argwhere(~finite)[0]
@@ -189,6 +177,8 @@ class Formation:
                 f"centre's motion ({self.reference.describe()}) or the place p_{i + 1}(t) blows up there",
                 time=float(t[k]), robot=int(i) + 1,
             )
+        with np.errstate(divide="ignore", invalid="ignore"):  # where v_di = 0: reported just below
+            v, omega, dv, domega = arith.desired_velocity(dx, dy, ddx, ddy, dddx, dddy, True)
         if np.any(~(v >= self.min_speed)):
             k, i = np.argwhere(~(v >= self.min_speed))[0]
             what = "not finite" if not np.isfinite(v[k, i]) else f"{v[k, i]:.3g} m/s"
@@ -197,13 +187,7 @@ class Formation:
                 "Eq. (13) is singular there (the theorems assume v_d != 0)",
                 time=float(t[k]), robot=int(i) + 1,
             )
-        cross = ddy * dx - ddx * dy
-        dot = dx * ddx + dy * ddy
-        omega = cross / speed2
-        dv = dot / v
-        domega = ((dddy * dx - dddx * dy) * speed2 - 2.0 * cross * dot) / (speed2 * speed2)
-        u = u_vc[:, None, :] + q1
-        theta = th[0][:, None] + self._continuation(t, np.arctan2(u[..., 1], u[..., 0]))
+        theta = th[0][:, None] + self._continuation(t, np.arctan2(hy, hx))
         return DesiredMotion(
-            t=t, pos=pos, theta=theta, v=v, omega=omega, dv=dv, domega=domega, place=np.array(p0)
+            t=t, pos=pos, theta=theta, v=v, omega=omega, dv=dv, domega=domega, place=np.array(p[0])
         )

@@ -5,6 +5,10 @@ which are the rows of C e with the matrices (18)-(20). :func:`coupled_sums` comp
 at once with the sparse matrices (the simulator); :func:`coupled_sum_local` computes one robot's from its
 own error and its neighbours' (an agent on the network). Both feed the same formulas
 :func:`kinematic_inputs` and :func:`dynamic_inputs`, composed once in :func:`formation_law`.
+
+The arithmetic of (16), (30), (31), the exact rates of (30) and (36) is written once, pointwise, in
+:mod:`vsform.core.arith`; the functions here apply it to the stacked arrays of the simulator, and the
+compiled engine has numba compile the same functions (:mod:`vsform.engine.kernels`).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sps
 
+from vsform.core import arith
 from vsform.core.graph import Graph
 
 
@@ -104,8 +109,12 @@ def kinematic_inputs(
     ----------
     v_d, omega_d : (..., N) desired speed and turn rate
     sums : (..., N, 3) coupled sums of the errors (:func:`coupled_sums` or :func:`coupled_sum_local`)
+
+    Returns
+    -------
+    (v, omega), each (..., N): :func:`vsform.core.arith.formation_velocities` on the arrays.
     """
-    return v_d + sums[..., 0] - omega_d * sums[..., 1], omega_d + sums[..., 2]
+    return arith.formation_velocities(v_d, omega_d, sums[..., 0], sums[..., 1], sums[..., 2])
 
 
 def nominal_velocity_rates(
@@ -118,10 +127,18 @@ def nominal_velocity_rates(
 
     ``rate_sums`` are the coupled sums of the error *rates* (15)/(33): each robot needs its neighbours'
     error rates too.
+
+    Parameters
+    ----------
+    dv_d, omega_d, domega_d : (..., N) dv_di/dt, omega_di, domega_di/dt (13)
+    sums, rate_sums : (..., N, 3) coupled sums of the errors (14) and of their rates (33)
+
+    Returns
+    -------
+    (dv_bar/dt, domega_bar/dt), each (..., N): :func:`vsform.core.arith.formation_velocity_rates`.
     """
-    dv_bar = dv_d + rate_sums[..., 0] - domega_d * sums[..., 1] - omega_d * rate_sums[..., 1]
-    domega_bar = domega_d + rate_sums[..., 2]
-    return dv_bar, domega_bar
+    return arith.formation_velocity_rates(
+        dv_d, omega_d, domega_d, sums[..., 1], rate_sums[..., 0], rate_sums[..., 1], rate_sums[..., 2])
 
 
 def dynamic_inputs(
@@ -138,10 +155,19 @@ def dynamic_inputs(
 
     F_i = m_i (dv_bar_i/dt + c^vx_i xe_i - c^vv_i ve_i),  tau_i = J_i (domega_bar_i/dt - c^omega_i omegae_i),
     with the velocity errors (31) ve = v - v_bar, omegae = omega - omega_bar.
+
+    Parameters
+    ----------
+    dv_bar, domega_bar, xe, ve, omegae : (..., N)
+    gains : c^vx, c^vv, c^omega, each (N,)
+    mass, inertia : (N,) m_i [kg], J_i [kg m^2]
+
+    Returns
+    -------
+    (F, tau), each (..., N): :func:`vsform.core.arith.formation_forces` on the arrays.
     """
-    force = mass * (dv_bar + gains.c_vx * xe - gains.c_vv * ve)
-    torque = inertia * (domega_bar - gains.c_omega * omegae)
-    return force, torque
+    return arith.formation_forces(
+        dv_bar, domega_bar, xe, ve, omegae, gains.c_vx, gains.c_vv, gains.c_omega, mass, inertia)
 
 
 def formation_law(
@@ -161,17 +187,18 @@ def formation_law(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     """The whole law from the coupled sums: (16) alone, or (30), (31), the exact rates and (36).
 
-    This is the one composition of :func:`kinematic_inputs`, :func:`nominal_velocity_rates` and
-    :func:`dynamic_inputs` that the simulator (all robots, sums by :func:`coupled_sums`), the network
-    model and each runtime agent (sums by :func:`coupled_sum_local`) evaluate.
+    The simulator (all robots, sums by :func:`coupled_sums`), the network model and each runtime agent
+    (sums by :func:`coupled_sum_local`) evaluate it; it is :func:`vsform.core.arith.formation_velocities`
+    or :func:`vsform.core.arith.dynamic_formation_law` on their arrays, the functions the compiled engine
+    evaluates too.
 
     Kinematic: pass ``v_d, omega_d, sums``; returns (v_bar, omega_bar, None, None), the robot's inputs
     v, omega of (16). Dynamic: pass also ``rate_sums`` (coupled sums of the error rates (33)), ``dv_d``,
     ``domega_d``, ``xe``, the measured velocities ``v``, ``omega``, the gains and m, J; returns
     (v_bar, omega_bar, F, tau) of (30) and (36).
     """
-    v_bar, omega_bar = kinematic_inputs(v_d, omega_d, sums)
     if rate_sums is None:
+        v_bar, omega_bar = kinematic_inputs(v_d, omega_d, sums)
         return v_bar, omega_bar, None, None
     parts = {"dv_d": dv_d, "domega_d": domega_d, "xe": xe, "v": v, "omega": omega, "gains": gains,
              "mass": mass, "inertia": inertia}
@@ -180,6 +207,7 @@ def formation_law(
         raise ValueError(f"formation_law: the dynamic law (36) also needs {', '.join(missing)}")
     assert dv_d is not None and domega_d is not None and xe is not None and v is not None
     assert omega is not None and gains is not None and mass is not None and inertia is not None
-    dv_bar, domega_bar = nominal_velocity_rates(dv_d, omega_d, domega_d, sums, rate_sums)
-    force, torque = dynamic_inputs(dv_bar, domega_bar, xe, v - v_bar, omega - omega_bar, gains, mass, inertia)
-    return v_bar, omega_bar, force, torque
+    return arith.dynamic_formation_law(
+        v_d, omega_d, dv_d, domega_d, sums[..., 0], sums[..., 1], sums[..., 2],
+        rate_sums[..., 0], rate_sums[..., 1], rate_sums[..., 2], xe, v, omega,
+        gains.c_vx, gains.c_vv, gains.c_omega, mass, inertia)

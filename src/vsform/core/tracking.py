@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vsform.core import arith
+
 
 def tracking_error(
     pose: np.ndarray, x_d: np.ndarray, y_d: np.ndarray, theta_d: np.ndarray
@@ -24,9 +26,8 @@ def tracking_error(
     (..., N, 3) (xe, ye, thetae) [m, m, rad].
     """
     th = pose[..., 2]
-    c, s = np.cos(th), np.sin(th)
-    dx, dy = x_d - pose[..., 0], y_d - pose[..., 1]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, theta_d - th], axis=-1)
+    return np.stack(arith.body_error(x_d, y_d, theta_d, pose[..., 0], pose[..., 1], th, np.cos(th), np.sin(th)),
+                    axis=-1)
 
 
 def tracking_error_rate(
@@ -46,7 +47,7 @@ def tracking_error_rate(
     -------
     (..., N, 3) time derivative of the error.
     """
-    xe, ye, the = error[..., 0], error[..., 1], error[..., 2]
+    the = error[..., 2]
     return np.stack(
-        [omega * ye - v + v_d * np.cos(the), -omega * xe + v_d * np.sin(the), omega_d - omega], axis=-1
+        arith.error_rate(error[..., 0], error[..., 1], np.cos(the), np.sin(the), v, omega, v_d, omega_d), axis=-1
     )

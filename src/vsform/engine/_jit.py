@@ -26,7 +26,7 @@ try:  # pragma: no cover - depends on the environment
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover
     _numba = None  # type: ignore[assignment]
-    _register_jitable = None
+    _register_jitable = None  # type: ignore[assignment]
     HAVE_NUMBA = False
 
 _registered: set[int] = set()  # ids of the functions given to jitable (numba registers each once)

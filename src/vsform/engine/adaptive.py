@@ -19,6 +19,18 @@ What differs from the reference, by design:
 * headings theta_di are continued with the formation's own table (the same 2 pi k as the reference).
 
 The tests hold the right-hand side to System.evaluate at 1e-12 and trajectories to the integration error.
+
+The right-hand side calls the engine's kernels, hence the core's arithmetic (:mod:`vsform.core.arith`).
+The Jacobian is the one named exception to "each law written once" (DESIGN.md): it is the law's
+derivative, the chain rule through (14), (15)/(33), (18)-(20), (16) or (30)-(36) and (10) or (29)
+written out by hand, a second text of the law's structure (not of its values). It cannot be derived
+from :mod:`vsform.core.arith`: numba has no automatic differentiation, finite differences are not exact,
+and the derivatives of (14) and (15) are other expressions than (14) and (15). (The law's own part is
+affine in the sums, so its tangents could be had by calling :mod:`vsform.core.arith` with the feed-forward
+zeroed; that would cover only that part, and change the Jacobian's rounding.) It is pinned to the
+single-source law by tests: against central differences of this right-hand side
+(tests/test_engine.py) and of :meth:`System.evaluate <vsform.core.closed_loop.System.evaluate>`, the
+numpy evaluation of the same arithmetic (tests/test_law_single_source.py).
 """
 
 from __future__ import annotations
@@ -28,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsform.core import arith
 from vsform.core.closed_loop import System
 from vsform.core.reference import PathReference, UnicycleReference
 from vsform.engine._jit import HAVE_NUMBA, njit
@@ -173,8 +186,7 @@ def fused_closed_loop(
     sig[11] = ddw
     sig[12] = c
     sig[13] = s
-    sig[14] = c * sig[2] + s * sig[3]
-    sig[15] = -s * sig[2] + c * sig[3]
+    sig[14], sig[15] = arith.body_frame(sig[2], sig[3], c, s)
     P = np.zeros((8, n))
     if const_place:
         places = _fblock(fp, ip, F_PLACES)
@@ -227,6 +239,8 @@ def fused_closed_loop(
     if not want_jac:
         return
     # ---- Jacobian, by the chain rule: df_i/dy = sum_j (df_i/de_j, df_i/dr_j) (de_j/dy, dr_j/dy).
+    # The named exception to the single source (module docstring): the derivatives of (14), (15)/(33),
+    # (16)/(30)-(36) and (10)/(29), by hand; pinned by the finite-difference tests.
     n_loc = k_state + n_vc
     Le = np.zeros((n, 3, n_loc))  # d e_j / d (own state, VC state)
     Lr = np.zeros((n, 3, n_loc))  # d r_j / d (own state, VC state)   (dynamic)

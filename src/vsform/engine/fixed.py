@@ -16,6 +16,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 
+from vsform.core import arith
 from vsform.engine import kernels
 from vsform.engine._jit import HAVE_NUMBA
 from vsform.engine.ensemble import Ensemble
@@ -177,7 +178,7 @@ def vc_signals(ensemble: Ensemble, t: np.ndarray) -> np.ndarray:
         out[g, :, 0:8] = smp.pos.transpose(1, 0, 2).reshape(t.size, 8)
         out[g, :, 8:12] = th.T
         out[g, :, 12], out[g, :, 13] = c, s
-        out[g, :, 14], out[g, :, 15] = c * dx + s * dy, -s * dx + c * dy
+        out[g, :, 14], out[g, :, 15] = arith.body_frame(dx, dy, c, s)
     return out
 
 
@@ -201,11 +202,11 @@ def initial_phase(ensemble: Ensemble) -> np.ndarray:
     sig = vc_signals(ensemble, t)[:, 0]
     place, _ = place_signals(ensemble, t)
     P = place[:, 0]
-    w = sig[:, 9, None]
-    q1x = P[:, 2] + w * (-P[:, 1])
-    q1y = P[:, 3] + w * P[:, 0]
-    phi = np.arctan2(sig[:, 15, None] + q1y, sig[:, 14, None] + q1x)
-    return phi[ensemble.form_of].copy()
+    q1x, q1y, _, _, _, _ = arith.rotated_place_rates(
+        sig[:, 9, None], sig[:, 10, None], sig[:, 11, None], P[:, 0], P[:, 1], P[:, 2], P[:, 3], P[:, 4], P[:, 5],
+        P[:, 6], P[:, 7], False)
+    hx, hy = arith.heading_vector(sig[:, 14, None], sig[:, 15, None], q1x, q1y)
+    return np.arctan2(hy, hx)[ensemble.form_of].copy()
 
 
 def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink: Sink | None = None) -> EngineOutput:

@@ -1,10 +1,15 @@
 """The compiled hot loop of the fixed-step engine: RK4 of the closed loop, fused, one robot at a time.
 
 Every function here is plain Python over floats and arrays, compiled by numba when the extra ``[fast]``
-is installed (:mod:`._jit`). The loops over robots have no calls and no branches in their bodies (the
-trigonometry is :mod:`.fastmath`), so that LLVM turns them into SIMD code; the coupling sums walk the
-CSR rows of the matrices (18)-(20). :mod:`.numpy_path` is the same arithmetic written with numpy
-arrays; the two agree to rounding (tests: 1e-12).
+is installed (:mod:`._jit`). The paper's arithmetic -- desired motion (12)-(13), errors (14), rates
+(15)/(33), the laws (16) and (30)-(36) -- is not written here: the kernels call the functions of
+:mod:`vsform.core.arith`, the same objects the simulator calls on arrays, which numba compiles inlined
+(:func:`._jit.jitable`). What is here is the engine's own: the loops, the CSR walk of the coupling sums
+over the rows of (18)-(20), the branch of atan2, the RK4 stages and the model (10)/(29). The loops over
+robots have no calls and no branches left in their bodies once inlined (the trigonometry is
+:mod:`.fastmath`), so that LLVM turns them into SIMD code. :mod:`.numpy_path` drives the same
+functions of :mod:`vsform.core.arith` with numpy arrays; the two agree to rounding (tests: 1e-12; they
+differ only by the trigonometry).
 
 Array layouts (all float64 unless noted; B members of an ensemble, N robots, K = 3 or 5 states):
 
@@ -23,7 +28,8 @@ import math
 
 import numpy as np
 
-from vsform.engine._jit import njit, njit_inline
+from vsform.core import arith
+from vsform.engine._jit import jitable, njit, njit_inline
 from vsform.engine.fastmath import atan2, sincos
 
 TWO_PI = 2.0 * math.pi
@@ -39,6 +45,9 @@ SIGNALS = (
 #: Stage offsets of classical RK4 in half steps, and the weights of the stage sums.
 STAGE_HALF_STEPS = (0, 1, 1, 2)
 
+#: The core's pointwise arithmetic, registered with numba: a kernel's call compiles the function itself.
+CORE_ARITHMETIC = tuple(jitable(f) for f in arith.FUNCTIONS)
+
 
 @njit_inline
 def desired_robot(
@@ -52,42 +61,17 @@ def desired_robot(
 
     Returns (x_d, y_d, phi, v_d, omega_d, dv_d, domega_d), where phi = atan2 of the robot's desired
     velocity in the VC frame (wrapped; theta_d = theta_vc + phi continued in time) and the rates are
-    zero unless ``with_rates``. Same formulas, in the same order, as :meth:`vsform.core.formation.Formation.desired`.
+    zero unless ``with_rates``: :func:`vsform.core.arith.desired_motion` and
+    :func:`~vsform.core.arith.desired_velocity`, as :meth:`vsform.core.formation.Formation.desired`
+    composes them, with the atan2 of :mod:`.fastmath`.
     (Scalars, not the signal row: loop-invariant loads from an array would keep LLVM from vectorising.)
     """
-    # q1 = p1 + w J p0, dq1, ddq1, q2 = dq1 + w J q1, dq2, q3 (derivatives of R^T (r_d - r_vc), Eq. (12)).
-    q1x = p1x + w * (-p0y)
-    q1y = p1y + w * p0x
-    dq1x = p2x + dw * (-p0y) + w * (-p1y)
-    dq1y = p2y + dw * p0x + w * p1x
-    q2x = dq1x + w * (-q1y)
-    q2y = dq1y + w * q1x
-    x_d = vx + (c * p0x - s * p0y)
-    y_d = vy + (s * p0x + c * p0y)
-    dx = vdx + (c * q1x - s * q1y)
-    dy = vdy + (s * q1x + c * q1y)
-    ddx = vddx + (c * q2x - s * q2y)
-    ddy = vddy + (s * q2x + c * q2y)
-    speed2 = dx * dx + dy * dy
-    v = math.sqrt(speed2)
-    cross = ddy * dx - ddx * dy
-    omega = cross / speed2
-    dv = 0.0
-    domega = 0.0
-    if with_rates:
-        ddq1x = p3x + ddw * (-p0y) + 2.0 * dw * (-p1y) + w * (-p2y)
-        ddq1y = p3y + ddw * p0x + 2.0 * dw * p1x + w * p2x
-        dq2x = ddq1x + dw * (-q1y) + w * (-dq1y)
-        dq2y = ddq1y + dw * q1x + w * dq1x
-        q3x = dq2x + w * (-q2y)
-        q3y = dq2y + w * q2x
-        dddx = vdddx + (c * q3x - s * q3y)
-        dddy = vdddy + (s * q3x + c * q3y)
-        dot = dx * ddx + dy * ddy
-        dv = dot / v
-        domega = ((dddy * dx - dddx * dy) * speed2 - 2.0 * cross * dot) / (speed2 * speed2)
-    phi = atan2(uy + q1y, ux + q1x)
-    return x_d, y_d, phi, v, omega, dv, domega
+    x_d, y_d, dx, dy, ddx, ddy, dddx, dddy, hx, hy = arith.desired_motion(
+        vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c, s, ux, uy,
+        p0x, p0y, p1x, p1y, p2x, p2y, p3x, p3y, with_rates,
+    )
+    v, omega, dv, domega = arith.desired_velocity(dx, dy, ddx, ddy, dddx, dddy, with_rates)
+    return x_d, y_d, atan2(hy, hx), v, omega, dv, domega
 
 
 @njit
@@ -115,11 +99,7 @@ def errors_stage(
             phi_out[i] = phi
             th = Z[2, i]
             s, c = sincos(th)
-            ex = x_d - Z[0, i]
-            ey = y_d - Z[1, i]
-            E[0, i] = c * ex + s * ey
-            E[1, i] = -s * ex + c * ey
-            E[2, i] = (th_vc + phi) - th
+            E[0, i], E[1, i], E[2, i] = arith.body_error(x_d, y_d, th_vc + phi, Z[0, i], Z[1, i], th, c, s)
             TRIG[0, i] = s
             TRIG[1, i] = c
             DES[0, i] = v_d
@@ -134,11 +114,7 @@ def errors_stage(
             phi_out[i] = phi
             th = Z[2, i]
             s, c = sincos(th)
-            ex = x_d - Z[0, i]
-            ey = y_d - Z[1, i]
-            E[0, i] = c * ex + s * ey
-            E[1, i] = -s * ex + c * ey
-            E[2, i] = (th_vc + phi) - th
+            E[0, i], E[1, i], E[2, i] = arith.body_error(x_d, y_d, th_vc + phi, Z[0, i], Z[1, i], th, c, s)
             TRIG[0, i] = s
             TRIG[1, i] = c
             DES[0, i] = v_d
@@ -159,11 +135,7 @@ def errors_stage(
             phi_out[i] = phi
             th = Z[2, i]
             s, c = sincos(th)
-            ex = x_d - Z[0, i]
-            ey = y_d - Z[1, i]
-            xe = c * ex + s * ey
-            ye = -s * ex + c * ey
-            the = (th_vc + phi) - th
+            xe, ye, the = arith.body_error(x_d, y_d, th_vc + phi, Z[0, i], Z[1, i], th, c, s)
             E[0, i] = xe
             E[1, i] = ye
             E[2, i] = the
@@ -174,11 +146,7 @@ def errors_stage(
             DES[2, i] = dv_d
             DES[3, i] = dw_d
             se, ce = sincos(the)
-            v = Z[3, i]
-            wz = Z[4, i]
-            R[0, i] = wz * ye - v + v_d * ce
-            R[1, i] = -wz * xe + v_d * se
-            R[2, i] = w_d - wz
+            R[0, i], R[1, i], R[2, i] = arith.error_rate(xe, ye, ce, se, Z[3, i], Z[4, i], v_d, w_d)
 
 
 @njit
@@ -201,11 +169,10 @@ def coupled(indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarra
 
 @njit
 def kinematic_law(DES: np.ndarray, S: np.ndarray, TRIG: np.ndarray, D: np.ndarray, HELD: np.ndarray) -> None:
-    """Law (16) with the model (10): v = v_d + (C^x Xe) - omega_d (C^y Ye), omega = omega_d + (C^theta Thetae)."""
+    """Law (16) (:func:`vsform.core.arith.formation_velocities`) with the model (10)."""
     n = D.shape[1]
     for i in range(n):
-        v = DES[0, i] + S[0, i] - DES[1, i] * S[1, i]
-        w = DES[1, i] + S[2, i]
+        v, w = arith.formation_velocities(DES[0, i], DES[1, i], S[0, i], S[1, i], S[2, i])
         D[0, i] = v * TRIG[1, i]
         D[1, i] = v * TRIG[0, i]
         D[2, i] = w
@@ -218,19 +185,15 @@ def dynamic_law(
     DES: np.ndarray, E: np.ndarray, S: np.ndarray, RS: np.ndarray, TRIG: np.ndarray, Z: np.ndarray,
     dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray, D: np.ndarray, HELD: np.ndarray,
 ) -> None:
-    """Law (36) with (30), (31) and the exact dv_bar/dt, domega_bar/dt, and the model (29)."""
+    """Law (36) with (30), (31) and the exact dv_bar/dt, domega_bar/dt
+    (:func:`vsform.core.arith.dynamic_formation_law`), and the model (29)."""
     n = D.shape[1]
     for i in range(n):
-        v_d = DES[0, i]
-        w_d = DES[1, i]
-        v_bar = v_d + S[0, i] - w_d * S[1, i]
-        w_bar = w_d + S[2, i]
-        dv_bar = DES[2, i] + RS[0, i] - DES[3, i] * S[1, i] - w_d * RS[1, i]
-        dw_bar = DES[3, i] + RS[2, i]
         v = Z[3, i]
         w = Z[4, i]
-        force = mass[i] * (dv_bar + dyn[0, i] * E[0, i] - dyn[1, i] * (v - v_bar))
-        torque = inertia[i] * (dw_bar - dyn[2, i] * (w - w_bar))
+        _, _, force, torque = arith.dynamic_formation_law(
+            DES[0, i], DES[1, i], DES[2, i], DES[3, i], S[0, i], S[1, i], S[2, i], RS[0, i], RS[1, i], RS[2, i],
+            E[0, i], v, w, dyn[0, i], dyn[1, i], dyn[2, i], mass[i], inertia[i])
         D[0, i] = v * TRIG[1, i]
         D[1, i] = v * TRIG[0, i]
         D[2, i] = w
@@ -272,7 +235,7 @@ def law_and_update(
     model (10) or (29), and RK4 stage ``stage``'s update -- fused, so that the sums and derivatives never
     go to memory (the engine is bound by memory traffic, not arithmetic).
 
-    Same arithmetic as :func:`coupled`, :func:`kinematic_law` / :func:`dynamic_law` and the stage update
+    Same calls as :func:`coupled`, :func:`kinematic_law` / :func:`dynamic_law` and the stage update
     of :func:`rk4_block` (and of the numpy path). ``ZS`` holds this stage's state on entry (stages 1-3)
     and the next stage's state on exit; only robot i's own entries are read before they are written.
     """
@@ -303,14 +266,11 @@ def law_and_update(
         c = TRIG[1, i]
         if dynamic:
             src = Z0 if stage == 0 else ZS
-            v_bar = v_d + sx - w_d * sy
-            w_bar = w_d + st
-            dv_bar = DES[2, i] + rx - DES[3, i] * sy - w_d * ry
-            dw_bar = DES[3, i] + rt
             v = src[3, i]
             w = src[4, i]
-            force = mass[i] * (dv_bar + dyn[0, i] * E[0, i] - dyn[1, i] * (v - v_bar))
-            torque = inertia[i] * (dw_bar - dyn[2, i] * (w - w_bar))
+            _, _, force, torque = arith.dynamic_formation_law(
+                v_d, w_d, DES[2, i], DES[3, i], sx, sy, st, rx, ry, rt, E[0, i], v, w,
+                dyn[0, i], dyn[1, i], dyn[2, i], mass[i], inertia[i])
             d0 = v * c
             d1 = v * s
             d2 = w
@@ -320,8 +280,7 @@ def law_and_update(
                 HELD[0, i] = force
                 HELD[1, i] = torque
         else:
-            v = v_d + sx - w_d * sy
-            w = w_d + st
+            v, w = arith.formation_velocities(v_d, w_d, sx, sy, st)
             d0 = v * c
             d1 = v * s
             d2 = w

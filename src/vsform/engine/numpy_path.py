@@ -1,15 +1,17 @@
 """The fixed-step engine in numpy: :func:`vsform.engine.kernels.rk4_block`, vectorised over the members of
 an ensemble and their robots instead of looped.
 
-The same arithmetic in the same order as the compiled kernels (the tests hold the two to 1e-12), with
-numpy's ``sin``, ``cos`` and ``arctan2``, and the coupling sums as ``np.add.reduceat`` over the CSR rows
-of the matrices (18)-(20). Needs nothing beyond numpy. Working layout: (K, B, N).
+The same calls as the compiled kernels -- the paper's arithmetic is :mod:`vsform.core.arith`'s, here
+evaluated on arrays -- with numpy's ``sin``, ``cos`` and ``arctan2`` (the tests hold the two paths to
+1e-12), and the coupling sums as ``np.add.reduceat`` over the CSR rows of the matrices (18)-(20). Needs
+nothing beyond numpy. Working layout: (K, B, N).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from vsform.core import arith
 from vsform.engine.kernels import STAGE_HALF_STEPS, TWO_PI
 
 
@@ -42,54 +44,23 @@ class NumpyStepper:
 
     def _errors(self, sig: np.ndarray, P: np.ndarray, Z: np.ndarray, phi_ref: np.ndarray) -> tuple:
         """Desired motion (12)-(13), errors (14), rates (15)/(33): as :func:`kernels.errors_stage`."""
-        col = [sig[:, k, None] for k in range(16)]  # (B, 1) each
-        w, dw, ddw, c, s = col[9], col[10], col[11], col[12], col[13]
-        p0x, p0y, p1x, p1y, p2x, p2y, p3x, p3y = (P[:, k] for k in range(8))
-        q1x = p1x + w * (-p0y)
-        q1y = p1y + w * p0x
-        dq1x = p2x + dw * (-p0y) + w * (-p1y)
-        dq1y = p2y + dw * p0x + w * p1x
-        q2x = dq1x + w * (-q1y)
-        q2y = dq1y + w * q1x
-        x_d = col[0] + (c * p0x - s * p0y)
-        y_d = col[1] + (s * p0x + c * p0y)
-        dx = col[2] + (c * q1x - s * q1y)
-        dy = col[3] + (s * q1x + c * q1y)
-        ddx = col[4] + (c * q2x - s * q2y)
-        ddy = col[5] + (s * q2x + c * q2y)
-        speed2 = dx * dx + dy * dy
+        col = [sig[:, k, None] for k in range(16)]  # (B, 1) each, the columns of kernels.SIGNALS
+        x_d, y_d, dx, dy, ddx, ddy, dddx, dddy, hx, hy = arith.desired_motion(
+            col[0], col[1], col[2], col[3], col[4], col[5], col[6], col[7],
+            col[9], col[10], col[11], col[12], col[13], col[14], col[15],
+            P[:, 0], P[:, 1], P[:, 2], P[:, 3], P[:, 4], P[:, 5], P[:, 6], P[:, 7], self.dynamic,
+        )
         with np.errstate(all="ignore"):
-            v_d = np.sqrt(speed2)
-            cross = ddy * dx - ddx * dy
-            w_d = cross / speed2
-            if self.dynamic:
-                ddq1x = p3x + ddw * (-p0y) + 2.0 * dw * (-p1y) + w * (-p2y)
-                ddq1y = p3y + ddw * p0x + 2.0 * dw * p1x + w * p2x
-                dq2x = ddq1x + dw * (-q1y) + w * (-dq1y)
-                dq2y = ddq1y + dw * q1x + w * dq1x
-                q3x = dq2x + w * (-q2y)
-                q3y = dq2y + w * q2x
-                dddx = col[6] + (c * q3x - s * q3y)
-                dddy = col[7] + (s * q3x + c * q3y)
-                dot = dx * ddx + dy * ddy
-                dv_d = dot / v_d
-                dw_d = ((dddy * dx - dddx * dy) * speed2 - 2.0 * cross * dot) / (speed2 * speed2)
-            else:
-                dv_d = dw_d = None
-        phi = np.arctan2(col[15] + q1y, col[14] + q1x)
+            v_d, w_d, dv_d, dw_d = arith.desired_velocity(dx, dy, ddx, ddy, dddx, dddy, self.dynamic)
+        phi = np.arctan2(hy, hx)
         phi = phi + TWO_PI * np.floor((phi_ref - phi) / TWO_PI + 0.5)
         th = Z[2]
         sn, cs = np.sin(th), np.cos(th)
-        ex = x_d - Z[0]
-        ey = y_d - Z[1]
-        xe = cs * ex + sn * ey
-        ye = -sn * ex + cs * ey
-        the = (col[8] + phi) - th
+        xe, ye, the = arith.body_error(x_d, y_d, col[8] + phi, Z[0], Z[1], th, cs, sn)
         E = np.stack([xe, ye, the])
         R = None
         if self.dynamic:
-            v, wz = Z[3], Z[4]
-            R = np.stack([wz * ye - v + v_d * np.cos(the), -wz * xe + v_d * np.sin(the), w_d - wz])
+            R = np.stack(arith.error_rate(xe, ye, np.cos(the), np.sin(the), Z[3], Z[4], v_d, w_d))
         return E, R, v_d, w_d, dv_d, dw_d, sn, cs, phi
 
     def _law(self, sig: np.ndarray, P: np.ndarray, Z: np.ndarray, phi_ref: np.ndarray) -> tuple:
@@ -97,17 +68,13 @@ class NumpyStepper:
         E, R, v_d, w_d, dv_d, dw_d, sn, cs, phi = self._errors(sig, P, Z, phi_ref)
         S = self._sums(E)
         if not self.dynamic:
-            v = v_d + S[0] - w_d * S[1]
-            w = w_d + S[2]
+            v, w = arith.formation_velocities(v_d, w_d, S[0], S[1], S[2])
             return np.stack([v * cs, v * sn, w]), (v, w), phi, v_d
         RS = self._sums(R)
-        v_bar = v_d + S[0] - w_d * S[1]
-        w_bar = w_d + S[2]
-        dv_bar = dv_d + RS[0] - dw_d * S[1] - w_d * RS[1]
-        dw_bar = dw_d + RS[2]
         v, w = Z[3], Z[4]
-        force = self.mass * (dv_bar + self.dyn[:, 0] * E[0] - self.dyn[:, 1] * (v - v_bar))
-        torque = self.inertia * (dw_bar - self.dyn[:, 2] * (w - w_bar))
+        _, _, force, torque = arith.dynamic_formation_law(
+            v_d, w_d, dv_d, dw_d, S[0], S[1], S[2], RS[0], RS[1], RS[2], E[0], v, w,
+            self.dyn[:, 0], self.dyn[:, 1], self.dyn[:, 2], self.mass, self.inertia)
         return np.stack([v * cs, v * sn, w, force / self.mass, torque / self.inertia]), (force, torque), phi, v_d
 
     def _held(self, Z: np.ndarray, held: tuple) -> np.ndarray:

@@ -38,7 +38,9 @@ ALLOWED_INNER = {
     "playwright": "optional: browser tests only",
     "pandas": "heavy: only for to_dataframe",
     "optuna": "optional extra [tune]",
+    "cryptography": "optional extra [runtime]",
     "cma": "optional extra [tune]",
+    "qpsolvers": "optional extra [safety]",
 }
 
 

@@ -125,10 +125,11 @@ def test_a_neighbour_message_claiming_an_impossible_instant_is_malformed_not_a_c
     own instant (or the run) is malformed: dropped and counted, never a crash of the law later on."""
     from vsform.runtime.agent import Agent
     from vsform.runtime.bus import Item
-    from vsform.runtime.config import RuntimeConfig
+    from vsform.runtime.config import RuntimeConfig, SecurityConfig
 
     data = triangle(duration=1.0, sample_period=0.05).to_dict()
-    cfg = RuntimeConfig(run="r", scenario=data, digest=m.scenario_digest(data), connect=())
+    cfg = RuntimeConfig(run="r", scenario=data, digest=m.scenario_digest(data), connect=(),
+                        security=SecurityConfig(mode="insecure"))
     agent = Agent(cfg, 1, bus=None)
     for msg in (m.AckMsg(run="r", robot=2, k=3, hears={1: 10**6}),
                 m.StateMsg(run="r", robot=2, k=3, t=0.15, error=(0.1, 0.2, 0.3), hears={1: 4})):
@@ -140,7 +141,8 @@ def test_a_neighbour_message_claiming_an_impossible_instant_is_malformed_not_a_c
     assert agent.counts["acks_received"] == 1 and agent.their_view.tolist() == [3]
     # the dynamic law couples error rates too: a state without one is malformed, not a stale rate used
     data = triangle("dynamic", duration=1.0, sample_period=0.05).to_dict()
-    cfg = RuntimeConfig(run="r", scenario=data, digest=m.scenario_digest(data), connect=())
+    cfg = RuntimeConfig(run="r", scenario=data, digest=m.scenario_digest(data), connect=(),
+                        security=SecurityConfig(mode="insecure"))
     agent = Agent(cfg, 1, bus=None)
     msg = m.StateMsg(run="r", robot=2, k=0, t=0.0, error=(0.1, 0.2, 0.3), hears={1: -1})
     agent.dispatch(Item("state", m.link_key("r", 1, 2, "state"), msg.encode()))
@@ -165,6 +167,16 @@ def test_launch_refuses_what_it_cannot_run() -> None:
         check_launchable(experiment(), LaunchOptions(run_id="a/b"))
     with pytest.raises(ScenarioError, match="--listen"):
         check_launchable(experiment(), LaunchOptions(remote=(2,)))
+    # plain endpoints only by name (--insecure); TLS ones not with it
+    plain = r"--listen tcp/0\.0\.0\.0:7447: a plain endpoint.*tls/0\.0\.0\.0.*--insecure"
+    with pytest.raises(ScenarioError, match=plain):
+        check_launchable(experiment(), LaunchOptions(listen="tcp/0.0.0.0:7447", remote=(2,)))
+    with pytest.raises(ScenarioError, match=r"--connect tcp/10\.0\.0\.2:7447: a plain endpoint"):
+        check_launchable(experiment(), LaunchOptions(connect=("tcp/10.0.0.2:7447",)))
+    with pytest.raises(ScenarioError, match="--insecure runs plain endpoints"):
+        check_launchable(experiment(), LaunchOptions(listen="tls/127.0.0.1:7447", insecure=True))
+    check_launchable(experiment(), LaunchOptions(listen="tcp/127.0.0.1:7447", insecure=True))
+    check_launchable(experiment(), LaunchOptions(listen="tls/0.0.0.0:7447", remote=(2,)))
 
 
 def test_cli_launch_reports_bad_input_in_one_line(tmp_path: Path) -> None:
@@ -209,9 +221,10 @@ def run_launch(sc: Any, out: Path, options: LaunchOptions | None = None) -> tupl
         pids.update(p)
         for r in options.remote if options is not None else ():
             assert options is not None and options.listen is not None
+            creds = [] if options.insecure else ["--credentials", str(out / "credentials" / f"agent-{r}.json")]
             remote.append(subprocess.Popen(
                 [sys.executable, "-m", "vsform.runtime.agent", str(out / "launch.json"), "--robot", str(r),
-                 "--connect", options.listen], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                 "--connect", options.listen, *creds], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
 
     try:
         outcome = launch(sc, out, options, on_start=started)
@@ -264,16 +277,21 @@ class Injector(threading.Thread):
 @zenoh_needed
 def test_lockstep_launch_equals_the_sampled_simulation_and_ignores_strays(tmp_path: Path) -> None:
     """Lockstep over Zenoh = simulate() with the same sample_period, to 1e-9, while a stray peer floods
-    the bus with malformed and non-neighbour messages (dropped and counted, so the run is unchanged)."""
+    the bus with malformed and non-neighbour messages (dropped and counted, so the run is unchanged).
+
+    An insecure run (plain TCP, unsigned messages), so that the stray can reach the message decoding at
+    all: in an authenticated run it gets no link (tests/test_runtime_security.py)."""
     from vsform.runtime.bus import free_port
+    from vsform.runtime.launch import InsecureBusWarning
 
     sc = experiment()
     hub = f"tcp/127.0.0.1:{free_port()}"
     inj = Injector(hub, "inject-test")
-    options = LaunchOptions(listen=hub, run_id="inject-test")
+    options = LaunchOptions(listen=hub, run_id="inject-test", insecure=True)
     inj.start()
     try:
-        outcome, res, rt = run_launch(sc, tmp_path / "lockstep", options)
+        with pytest.warns(InsecureBusWarning, match="unauthenticated"):
+            outcome, res, rt = run_launch(sc, tmp_path / "lockstep", options)
     finally:
         inj.halt.set()
         inj.join(10)
@@ -309,7 +327,7 @@ def test_lockstep_e_puck_case_with_a_remote_agent_equals_the_simulation(tmp_path
     from vsform.runtime.bus import free_port
 
     sc = load_scenario(ROOT / "scenarios" / "epuck-lab.yaml", ["duration=3", "perturbations[1].time=1.0"])
-    options = LaunchOptions(listen=f"tcp/127.0.0.1:{free_port()}", remote=(3,))
+    options = LaunchOptions(listen=f"tls/127.0.0.1:{free_port()}", remote=(3,))
     outcome, res, rt = run_launch(sc, tmp_path / "epuck", options)
     sim = simulate(sc)
     assert outcome.complete and "agent-3" not in outcome.returncodes and rt["agents"]["3"]["steps"] == 76
@@ -447,14 +465,14 @@ def test_ctrl_c_ends_every_process_and_writes_the_results(tmp_path: Path) -> Non
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "COLUMNS": "200"})
     try:
-        deadline = time.monotonic() + 60
-        logs = None
-        while time.monotonic() < deadline and logs is None:  # wait for the recorder to have samples
-            for p in tmp_path.glob(".cli.*.partial/logs/world.log"):
-                logs = p
+        deadline = time.monotonic() + 90
+        started = False
+        while time.monotonic() < deadline and not started:  # wait for the run to have started
+            started = any("started:" in p.read_text(errors="replace")
+                          for p in tmp_path.glob(".cli.*.partial/logs/world.log"))
             time.sleep(0.2)
-        assert logs is not None
-        time.sleep(6.0)
+        assert started
+        time.sleep(3.0)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
     finally:

@@ -46,9 +46,18 @@ from vsform.errors import ScenarioError, SimulationError, VsformError
 from vsform.io import atomic_path
 from vsform.result import Result, formation_index, load_result, tracking_error_norm
 from vsform.runtime.config import Faults
-from vsform.runtime.launch import LaunchOptions, check_launchable, connect_hint, launch
+from vsform.runtime.launch import (
+    INSECURE_TEXT,
+    InsecureBusWarning,
+    LaunchFailedError,
+    LaunchOptions,
+    check_launchable,
+    launch,
+    remote_instructions,
+)
 from vsform.sim.check import check
 from vsform.sim.run import simulate
+from vsform.sim.safety import safety_summary
 from vsform.studies.paper import run_paper
 from vsform.sweep import describe_plan, report_runs, run_sweep
 from vsform.version import __version__
@@ -97,6 +106,11 @@ def guarded(func: Callable[[], int]) -> None:
     """Run a command body, mapping vsform errors to one-line messages and exit codes."""
     try:
         code = func()
+    except LaunchFailedError as exc:  # a deployment that did not complete as asked: kept in a *.failed folder
+        if STATE["debug"]:
+            raise
+        console.print(f"[red]launch failed:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
+        raise typer.Exit(1) from None
     except ScenarioError as exc:
         if STATE["debug"]:
             raise
@@ -127,6 +141,11 @@ def guarded(func: Callable[[], int]) -> None:
         console.print("interrupted; nothing half-written was left behind")
         raise typer.Exit(130) from None
     raise typer.Exit(code)
+
+
+def _note(text: str) -> None:
+    """A note on stderr (what the clean-up of stale temporary folders did: :func:`vsform.cli.files.clean_stale`)."""
+    _say(text, "note")
 
 
 def _kept(replacement: Replacement, target: Path) -> None:
@@ -318,9 +337,11 @@ def run_summary(result: Any, report: Any, source: str, overrides: list[str], wal
         "solver": result.info.get("solver", {}),
         # the sampled loop's and the network's counters (frames dropped, commands lost or saturated,
         # messages sent and lost, coupling in use...), when the run had them
-        **({"loop": {k: v for k, v in result.info.items() if k not in ("solver", "network")}}
+        **({"loop": {k: v for k, v in result.info.items() if k not in ("solver", "network", "safety")}}
            if result.info.get("loop") is not None else {}),
         **({"network": result.info["network"]} if result.info.get("network") is not None else {}),
+        # minimum distances, violations and what the safety filter did (only with safety/obstacles/arena)
+        **({"safety": s} if (s := safety_summary(result)) is not None else {}),
         "wall_time_s": wall_s,
     })
 
@@ -402,7 +423,7 @@ def run_command(
         replacement = Replacement()
         failure: SimulationError | None = None
         result: Result | None = None
-        with terminate_as_interrupt(), atomic_directory(target, force, RUN_OWNS, replacement) as tmp:
+        with terminate_as_interrupt(), atomic_directory(target, force, RUN_OWNS, replacement, _note) as tmp:
             bar = LazyProgress(f"simulating {sc.name}")
             t0 = time.perf_counter()
             try:
@@ -476,7 +497,7 @@ def plot_command(
     def body() -> int:
         result = load_result(_result_file(directory))
         target = out if out is not None else (directory if directory.is_dir() else directory.parent) / "figures"
-        with staged_files(target, force) as tmp:
+        with staged_files(target, force, _note) as tmp:
             names = [p.name for p in standard_figures(result, tmp)]
         out_console.print(f"wrote {', '.join(str(target / n) for n in names)}", highlight=False, soft_wrap=True)
         return 0
@@ -584,7 +605,7 @@ def paper(
         t0 = time.perf_counter()
         check_target(out, force)
         replacement = Replacement()
-        with terminate_as_interrupt(), atomic_directory(out, force, PAPER_OWNS, replacement) as tmp:
+        with terminate_as_interrupt(), atomic_directory(out, force, PAPER_OWNS, replacement, _note) as tmp:
             run = run_paper(tmp, simulate_case=progress_runner("simulating"))
             if html_report:
                 for case, r in run.results.items():
@@ -715,7 +736,8 @@ def launch_command(
     clock: Annotated[str, typer.Option("--clock", metavar="CLOCK", help="lockstep (every agent steps once per sample; "
                                        "deterministic) | realtime (wall-clock rate)")] = "lockstep",
     listen: Annotated[str | None, typer.Option("--listen", metavar="ENDPOINT", help="the hub's Zenoh endpoint "
-                                               "(default tcp/127.0.0.1:PORT, a free port)", show_default=False)]
+                                               "(default tls/127.0.0.1:PORT, a free port; tcp/... only with "
+                                               "--insecure)", show_default=False)]
     = None,
     connect: Annotated[list[str] | None, typer.Option("--connect", metavar="ENDPOINT", help="further Zenoh endpoint "
                                                       "every process connects to (repeatable)")] = None,
@@ -737,6 +759,9 @@ def launch_command(
     figures: Annotated[bool, typer.Option("--figures/--no-figures", help="draw figures/*.png")] = True,
     html_report: Annotated[bool, typer.Option("--report", help="also write report.html (needs the extra \\[viewer])")]
     = False,
+    insecure: Annotated[bool, typer.Option("--insecure", help="plain TCP, no access control, unsigned messages: "
+                                           "anyone who can reach the endpoints can drive the robots (the default "
+                                           "is authenticated: docs/security.md)")] = False,
 ) -> None:
     """Deploy a scenario: one agent process per robot, a world (plant and camera) and a recorder, over Zenoh.
 
@@ -756,25 +781,28 @@ def launch_command(
         sc = load_scenario(scenario, overrides)
         options = LaunchOptions(clock=clock, listen=listen, connect=tuple(connect or ()),  # type: ignore[arg-type]
                                 remote=tuple(remote or ()), run_id=run_id, command_timeout=command_timeout,
-                                faults=Faults(kill=_robot_times(kill, "--kill"), join=_robot_times(join, "--join")))
+                                faults=Faults(kill=_robot_times(kill, "--kill"), join=_robot_times(join, "--join")),
+                                insecure=insecure)
         check_launchable(sc, options)
         target = out if out is not None else Path("runs") / f"{sc.name}-launch"
         check_target(target, force)
         report = check(sc)
         _warn_before(report)
         replacement = Replacement()
-        with terminate_as_interrupt(), atomic_directory(target, force, RUN_OWNS, replacement) as tmp:
+        with terminate_as_interrupt(), atomic_directory(target, force, RUN_OWNS, replacement, _note) as tmp:
             bar = LazyProgress(f"launching {sc.name} ({clock})")
 
             def started(pids: dict[str, int]) -> None:
                 if remote:
-                    here = connect_hint(listen) if listen else listen
-                    console.print(f"waiting for the remote agents {sorted(remote)}: copy {tmp / 'launch.json'} "
-                                  "there and start each with `python -m vsform.runtime.agent launch.json --robot I "
-                                  f"--connect {here} --listen tcp/<its address>:0`", highlight=False, soft_wrap=True)
+                    console.print(escape(remote_instructions(tmp, options)), highlight=False, soft_wrap=True)
 
+            if insecure:
+                _say(INSECURE_TEXT, "warning")
             try:
-                outcome = launch(sc, tmp, options, progress=bar, on_start=started)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", InsecureBusWarning)  # said above, once
+                    outcome = launch(sc, tmp, options, progress=bar, on_start=started,
+                                     failed_out=target.with_name(target.name + ".failed"))
             finally:
                 bar.close()
             if not (tmp / "result.nc").exists():
@@ -788,7 +816,7 @@ def launch_command(
                                                                  outcome.wall_s)}
             summary["runtime"] = {"clock": clock, "run": outcome.run, "complete": outcome.complete,
                                   "interrupted": outcome.interrupted, "hub": outcome.hub,
-                                  "returncodes": outcome.returncodes}
+                                  "returncodes": outcome.returncodes, "secure": outcome.secure}
             _write_summary_and_views(tmp, result, report, summary, figures, html_report)
         fi = summary["formation_index"]
         state = "complete" if outcome.complete else f"stopped at t = {result.t[-1]:g} s"

@@ -17,13 +17,14 @@ import math
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
 from vsform.config.baselines import LeaderFollower, check_leader_follower
 from vsform.config.network import Network, check_network
 from vsform.config.profiles import RobotProfile
 from vsform.config.realistic import Actuation, Plant, Sensing, check_realistic
+from vsform.config.safety import ArenaBounds, Obstacle, Safety, _obstacle_type, check_safety
 from vsform.core.graph import topology_edges
 from vsform.errors import ExpressionError, ScenarioError
 from vsform.errors import short_repr as _short
@@ -171,6 +172,59 @@ class Robot(_Model):
     profile: RobotProfile | None = Field(None, description="this robot's profile (default defaults.profile)")
 
 
+#: At most this many robots in a generated formation (``formation.robots``).
+MAX_GENERATED_ROBOTS = 10_000_000
+#: At most this many edges of a named topology over a generated formation (``graph.topology``).
+MAX_GENERATED_EDGES = 20_000_000
+
+
+class GeneratedFormation(_Model):
+    """N robots generated instead of listed: places on a layout, initial poses the desired poses at t = 0
+    plus a seeded normal offset, optionally a graph over the places. Robot k is named rk; every robot takes
+    ``defaults`` (gains, mass, inertia, velocity)."""
+
+    robots: Int = Field(gt=0, le=MAX_GENERATED_ROBOTS, description="number of robots N")
+    layout: Literal["circle", "grid", "random"] = Field(
+        description="places p_i in the virtual centre's frame: circle (robot 1 on its x axis, then "
+        "counter-clockwise), grid (centred; rows filled in turn, robot 1 at the lower left; the last row may be "
+        "partial) or random (uniform in a centred square, seeded)")
+    spacing: Real = Field(1.0, gt=0, description="circle: the arc between neighbours (unless radius is given); grid: "
+                          "the pitch; random: the square's side is spacing sqrt(N) (unless side is given) [m]")
+    radius: Real | None = Field(None, gt=0, description="circle: its radius (default N spacing / (2 pi)) [m]")
+    rows: Int | None = Field(None, gt=0, description="grid: number of rows (default round(sqrt(N)))")
+    side: Real | None = Field(None, gt=0, description="random: side of the square (default spacing sqrt(N)) [m]")
+    topology: Literal["ring", "grid", "geometric"] | None = Field(
+        None, description="the graph over the generated places, with graph.coupling (graph.edges still add or "
+        "override): ring (robots in order), grid (neighbours in the rows and columns of layout: grid), geometric "
+        "(places closer than link_radius); null: graph.topology")
+    link_radius: Real | None = Field(None, gt=0, description="topology: geometric: robots whose places are closer "
+                                     "than this are neighbours [m]")
+    offset: tuple[Real, Real, Real] = Field(
+        (0.0, 0.0, 0.0), description="standard deviations (x, y, theta) of the normal offset of each initial pose "
+        "from its desired pose at t = 0 (position (12), heading (13)) [m, m, rad]")
+    seed: Int | None = Field(None, ge=0, description="seed of the random layout and of the offsets (default: the "
+                             "scenario's seed)")
+
+    @model_validator(mode="after")
+    def _check_layout(self) -> GeneratedFormation:
+        n = self.robots
+        for key, layout in (("radius", "circle"), ("rows", "grid"), ("side", "random")):
+            if getattr(self, key) is not None and self.layout != layout:
+                raise ValueError(f"formation.{key}: only for layout: {layout}; got layout: {self.layout}")
+        if self.rows is not None and self.rows > n:
+            raise ValueError(f"formation.rows: expected at most the number of robots ({n}); got {self.rows}")
+        if any(s < 0 for s in self.offset):
+            raise ValueError(f"formation.offset: expected standard deviations >= 0; got {list(self.offset)}")
+        if self.topology == "ring" and n < 3:
+            raise ValueError(f"formation.topology: a ring needs at least 3 robots; got formation.robots = {n}")
+        if self.topology == "grid" and self.layout != "grid":
+            raise ValueError(f"formation.topology: grid joins the neighbours of layout: grid; got layout: {self.layout}")
+        if (self.topology == "geometric") != (self.link_radius is not None):
+            raise ValueError("formation.link_radius: required with topology: geometric, and only there; got "
+                             f"topology: {self.topology}, link_radius: {self.link_radius}")
+        return self
+
+
 class UnicycleCentre(_Model):
     """Virtual centre driven as a unicycle, Eq. (44)."""
 
@@ -272,7 +326,11 @@ class Scenario(_Model):
         "not given: v/omega: unicycle, x/y: path)"
     )
     defaults: RobotDefaults = Field(RobotDefaults(), description="values every robot takes unless it states its own")
-    robots: list[Robot] = Field(min_length=1, description="the robots, in order (robot 1 first)")
+    formation: GeneratedFormation | None = Field(
+        None, description="generate the robots instead of listing them (large formations): N places on a layout, "
+        "poses the desired ones at t = 0 plus a seeded offset, a named topology; null: the robots are listed")
+    robots: list[Robot] = Field(None, description="the robots, in order (robot 1 first); required unless formation "
+                                "generates them")
     graph: GraphSpec = Field(GraphSpec(), description="the communication graph")
     perturbations: list[Perturbation] = Field([], description="jumps of robot poses")
     integrator: Integrator = Field(Integrator(), description="ODE solver settings")
@@ -291,6 +349,63 @@ class Scenario(_Model):
         None, description="run the leader-follower baseline (Desai et al. 2001, vsform.sim.baselines) instead of the "
         "coupled law; null: the coupled law",
     )
+    safety: Safety | None = Field(
+        None, description="barrier-certificate safety filter between the law and the wheels (vsform.sim.safety, "
+        "docs/safety.md); null: none",
+    )
+    obstacles: list[Annotated[Obstacle, BeforeValidator(_obstacle_type)]] = Field(
+        [], description="static obstacles (circles, convex polygons) the safety filter keeps the robots off; "
+        "measured and drawn without one too",
+    )
+    arena: ArenaBounds | None = Field(None, description="rectangular arena the safety filter keeps the robots in; "
+                                      "null: none")
+
+    @field_validator("robots", mode="before")
+    @classmethod
+    def _robots_given(cls, value: Any, info: ValidationInfo) -> Any:
+        """Robots listed, or generated by ``formation`` (an invalid formation is its own error)."""
+        if value is None:
+            if info.data.get("formation") is not None or "formation" not in info.data:
+                return []
+            raise PydanticCustomError("missing", "Field required")
+        return value
+
+    @field_validator("robots")
+    @classmethod
+    def _robots_or_formation(cls, value: list[Robot], info: ValidationInfo) -> list[Robot]:
+        generated = info.data.get("formation")
+        if value and generated is not None:
+            raise ValueError(f"robots: give the robots or a generated formation, not both; got {len(value)} "
+                             f"robot(s) and formation: ({generated.robots} robots)")
+        if not value and generated is None and "formation" in info.data:
+            raise PydanticCustomError("too_short", "expected at least 1 item(s)", {"min_length": 1, "actual_length": 0})
+        return value
+
+    @model_validator(mode="after")
+    def _check_formation(self) -> Scenario:
+        """A generated formation: its graph not given twice, not too many edges, and only the drivers that
+        take one (the continuous closed loop: vsform check, vsform run)."""
+        f = self.formation
+        if f is None:
+            return self
+        n = f.robots
+        if f.topology is not None and self.graph.topology != "none":
+            raise ValueError(f"formation.topology: the graph is formation.topology or graph.topology, not both; got "
+                             f"{f.topology} and {self.graph.topology}")
+        top = self.graph.topology
+        edges = {"complete": n * (n - 1) / 2,
+                 "random_geometric": n * (n - 1) / 2 * min(1.0, math.pi * self.graph.radius**2)}.get(top, 0.0)
+        if edges > MAX_GENERATED_EDGES:
+            hint = " (formation.topology: geometric joins neighbouring places)" if top == "random_geometric" else ""
+            raise ValueError(f"graph.topology: {top} over {n} robots has about {edges:.2g} edges; at most "
+                             f"{MAX_GENERATED_EDGES:.0e} over a generated formation{hint}")
+        for key, value in (("sample_period", self.sample_period), ("defaults.profile", self.defaults.profile),
+                           ("plant.mass", self.plant.mass), ("plant.inertia", self.plant.inertia),
+                           ("safety", self.safety)):
+            if value is not None:
+                raise ValueError(f"{key}: not with a generated formation (it runs the continuous closed loop of "
+                                 "vsform check and vsform run); list the robots under robots: for it")
+        return self
 
     @model_validator(mode="after")
     def _check_size(self) -> Scenario:
@@ -318,6 +433,11 @@ class Scenario(_Model):
     def _check_network(self) -> Scenario:
         check_leader_follower(self)
         check_network(self)
+        return self
+
+    @model_validator(mode="after")
+    def _check_safety(self) -> Scenario:
+        check_safety(self)
         return self
 
     @model_validator(mode="after")
@@ -381,6 +501,8 @@ class Scenario(_Model):
                 )
 
     def robot_names(self) -> list[str]:
+        if self.formation is not None:
+            return [f"r{k + 1}" for k in range(self.formation.robots)]
         return [r.name if r.name is not None else f"r{k + 1}" for k, r in enumerate(self.robots)]
 
     def robot_index(self, ref: int | str, where: str) -> int:
@@ -391,6 +513,16 @@ class Scenario(_Model):
         ScenarioError
             Naming ``where``, when no robot has that number or name.
         """
+        if self.formation is not None:  # robots r1..rN: no list of N names to search
+            n = self.formation.robots
+            text = ref.strip() if isinstance(ref, str) else ""
+            if text.isdigit() or (text[:1] == "r" and text[1:].isdigit() and text[1:2] != "0"):
+                ref = int(text.lstrip("r"))
+            if isinstance(ref, int) and not isinstance(ref, bool) and 1 <= ref <= n:
+                return ref - 1
+            if isinstance(ref, int) and not isinstance(ref, bool):
+                raise ScenarioError(f"{where}: expected a robot number in 1..{n}; got {ref}")
+            raise ScenarioError(f"{where}: no robot named {_short(ref)}; the generated robots are r1, ..., r{n}")
         names = self.robot_names()
         if isinstance(ref, str) and ref not in names and ref.strip().isdigit():
             ref = int(ref.strip())
@@ -407,11 +539,17 @@ class Scenario(_Model):
 
     @property
     def n_robots(self) -> int:
-        return len(self.robots)
+        return self.formation.robots if self.formation is not None else len(self.robots)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data (JSON/YAML-ready), every default made explicit."""
-        return self.model_dump(mode="json")
+        """Plain data (JSON/YAML-ready), every default made explicit -- but ``safety``, ``obstacles`` and
+        ``arena`` only when given, so that a scenario without them (its results' metadata, resolved file,
+        fingerprints and digests) dumps as before those keys existed."""
+        data = self.model_dump(mode="json")
+        for key in ("safety", "obstacles", "arena"):
+            if not data[key]:
+                del data[key]
+        return data
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.to_dict(), sort_keys=False, allow_unicode=True)

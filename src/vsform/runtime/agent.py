@@ -51,11 +51,14 @@ from vsform.core.law import (
     formation_law,
 )
 from vsform.core.tracking import tracking_error, tracking_error_rate
+from vsform.errors import VsformError
 from vsform.runtime import messages as m
 from vsform.runtime.bus import Bus, Item
 from vsform.runtime.config import RuntimeConfig, read_config
+from vsform.runtime.security import open_bus, security_summary
 from vsform.sim.drive import WheelModel
 from vsform.sim.network import CoupledChannels
+from vsform.sim.safety import filter_robot, safety_setup
 from vsform.sim.sampled import DesiredTable, robot_profiles
 from vsform.timebase import instants, time_key
 
@@ -117,6 +120,9 @@ class RobotLaw:
         self.wheels = WheelModel.from_profiles([robot_profiles(sc)[i]])
         act = sc.actuation if sc.actuation is not None else Actuation.model_validate({})
         self.saturation, self.quantise = act.saturation, act.quantise
+        # the decentralised safety filter (vsform.sim.safety), whatever safety.mode says: no agent sees all
+        self.safety = safety_setup(sc, system)
+        self._safety_warm: np.ndarray | None = None
 
     @property
     def n_steps(self) -> int:
@@ -144,16 +150,21 @@ class RobotLaw:
     def command(
         self, k: int, state: np.ndarray, err: np.ndarray, rate: np.ndarray | None,
         use: np.ndarray, errors_j: np.ndarray, rates_j: np.ndarray | None,
+        poses_j: list[np.ndarray | None] | None = None, pose_ages_j: np.ndarray | None = None, own_age: float = 0.0,
     ) -> Command:
         """Its law at instant k: (16) or (36) with the coupled sums over the links in ``use`` (M,) bool,
-        ``errors_j`` / ``rates_j`` (M, 3) the latest received from each incoming link; then its wheels."""
+        ``errors_j`` / ``rates_j`` (M, 3) the latest received from each incoming link; then, with
+        ``safety``, its decentralised safety filter (:func:`vsform.sim.safety.filter_robot`) from its own
+        state (``own_age`` old) and ``poses_j`` (M,) the latest state each neighbour sent (None: none yet),
+        ``pose_ages_j`` (M,) their ages [s]; then its wheels."""
         d = self.desired.at(k)
         i = self.i
         sums = coupled_sum_local(self.c, self.gain[use], err, errors_j[use])[None, None, :]
         v_d, w_d = d.v[:, i:i + 1], d.omega[:, i:i + 1]
         if not self.dynamic:
             v_bar, omega_bar, _, _ = formation_law(v_d, w_d, sums)
-            wheel, body, sat = self.wheels.velocity_command(v_bar[0], omega_bar[0], self.saturation, self.quantise)
+            v_bar, omega_bar = self._safe(state, own_age, poses_j, pose_ages_j, v_bar[0], omega_bar[0])
+            wheel, body, sat = self.wheels.velocity_command(v_bar, omega_bar, self.saturation, self.quantise)
         else:
             assert rate is not None and rates_j is not None
             rate_sums = coupled_sum_local(self.c, self.gain[use], rate, rates_j[use])[None, None, :]
@@ -163,10 +174,27 @@ class RobotLaw:
                 xe=np.array([[err[0]]]), v=s[3:4][None], omega=s[4:5][None], gains=self.dyn_gains,
                 mass=self.mass, inertia=self.inertia)
             assert force is not None and torque is not None
-            wheel, body, sat = self.wheels.force_command(force[0], torque[0], self.saturation)
+            f, tq = self._safe(state, own_age, poses_j, pose_ages_j, force[0], torque[0])
+            wheel, body, sat = self.wheels.force_command(f, tq, self.saturation)
         has = bool(self.wheels.has_profile[0])
         return Command((float(body[0, 0]), float(body[0, 1])),
                        (float(wheel[0, 0]), float(wheel[0, 1])) if has else None, bool(sat[0]))
+
+    def _safe(self, state: np.ndarray, own_age: float, poses_j: list[np.ndarray | None] | None,
+              ages_j: np.ndarray | None, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The law's body command (1,) + (1,) through the safety filter (unchanged without ``safety``)."""
+        if self.safety is None:
+            return a, b
+        have = [l for l, p in enumerate(poses_j or []) if p is not None]
+        width = 5 if self.dynamic else 3
+        others = np.array([np.asarray(poses_j[l], dtype=float)[:width] for l in have]).reshape(-1, width)  # type: ignore[index]
+        ids = self.senders[have] if have else np.zeros(0, dtype=int)
+        ages = np.asarray(ages_j, dtype=float)[have] if (have and ages_j is not None) else np.zeros(len(have))
+        res, _ = filter_robot(self.safety, self.i, np.asarray(state, dtype=float), own_age, others, ids, ages,
+                              np.array([a[0], b[0]]), self._safety_warm)
+        if res.active:
+            self._safety_warm = res.u / (np.array([self.mass[0], self.inertia[0]]) if self.dynamic else 1.0)
+        return res.u[0:1], res.u[1:2]
 
     def rest(self) -> Command:
         """The command before the robot's first pose arrives: wheels at rest / no force (as the sampled loop)."""
@@ -216,6 +244,8 @@ class Agent:
         self.latest = np.full(n_links, -1, dtype=np.int64)
         self.latest_err = np.zeros((n_links, 3))
         self.latest_rate = np.zeros((n_links, 3))
+        self.latest_pose: list[np.ndarray | None] = [None] * n_links  # neighbours' states, for the safety filter
+        self.pose_of: dict[tuple[int, int], np.ndarray] = {}  # (link, instant) -> the state that message carried
         self.pending: list[list[tuple[int, int, np.ndarray, np.ndarray | None]]] = [[] for _ in range(n_links)]
         self.their_view = np.full(n_links, -1, dtype=np.int64)
         self.view_stamp = np.full((n_links, 2), -1, dtype=np.int64)  # (k, phase) of the view held
@@ -363,6 +393,8 @@ class Agent:
         if avail > msg.k:
             self.counts["delayed_in_channel"] += 1
         self.pending[link].append((avail, msg.k, np.array(msg.error), None if msg.rate is None else np.array(msg.rate)))
+        if msg.pose is not None:
+            self.pose_of[(link, msg.k)] = np.array(msg.pose)
 
     def _view(self, link: int, k: int, phase: int, hears: dict[int, int]) -> None:
         if (k, phase) > tuple(self.view_stamp[link]):
@@ -397,7 +429,9 @@ class Agent:
         gather_deadline = started + (self.cfg.step_timeout if lockstep else self.cfg.gather * law.h)
         if law.is_send_step(k):
             msg = m.StateMsg(run=run, robot=self.robot, k=k, t=t, error=None if err is None else tuple(err.tolist()),
-                             rate=None if rate is None else tuple(rate.tolist()), hears=self.hears()).encode()
+                             rate=None if rate is None else tuple(rate.tolist()), hears=self.hears(),
+                             pose=None if law.safety is None or self.measured is None
+                             else self.measured.tolist()).encode()
             for j in law.neighbours:
                 self.bus.put(m.link_key(run, j + 1, self.robot, "state"), msg)
             self.counts["states_sent"] += 1
@@ -419,7 +453,9 @@ class Agent:
         else:
             use = law.in_use(k, self.latest, self.their_view)
             cmd = law.command(k, self.measured, err, rate, use, self.latest_err,  # type: ignore[arg-type]
-                              self.latest_rate if law.dynamic else None)
+                              self.latest_rate if law.dynamic else None, self.latest_pose,
+                              t - law.control_t[np.maximum(self.latest, 0)],
+                              t - pose.frame_time if pose.frame_time is not None else 0.0)
             self._coupling_stats(k, use)
         self._computed = True
         self.counts["saturated"] += int(cmd.saturated)
@@ -437,6 +473,7 @@ class Agent:
                 elif s > self.latest[l]:
                     self.latest[l] = s
                     self.latest_err[l] = err
+                    self.latest_pose[l] = self.pose_of.pop((l, s), self.latest_pose[l])
                     if rate is not None:
                         self.latest_rate[l] = rate
                 else:
@@ -469,7 +506,8 @@ class Agent:
         counts["coupling_in_use"] = self._used / self._possible if self._possible else float("nan")
         counts["mean_age_in_use"] = self._age_sum / self._used if self._used else float("nan")
         counts = {k: v for k, v in counts.items() if not (isinstance(v, float) and not math.isfinite(v))}
-        return m.AgentReport(run=self.run, robot=self.robot, counts=counts, last_step=self.step, notes=self.notes)
+        return m.AgentReport(run=self.run, robot=self.robot, counts=counts, last_step=self.step, notes=self.notes,
+                             security=security_summary(self.bus))
 
     def run_loop(self) -> None:
         """Step on every pose message until the run is done, stopped, or the world is gone."""
@@ -488,17 +526,25 @@ class Agent:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m vsform.runtime.agent CONFIG --robot I [--connect EP]... [--listen EP]...``"""
+    """``python -m vsform.runtime.agent CONFIG --robot I [--credentials FILE] [--connect EP]... [--listen EP]...``"""
     p = argparse.ArgumentParser(prog="python -m vsform.runtime.agent", description="one robot's agent")
     p.add_argument("config", help="the run's launch.json")
     p.add_argument("--robot", type=int, required=True, help="robot number (1-based)")
+    p.add_argument("--credentials", default=None, help="this agent's credentials file (agent-I.json; an "
+                   "authenticated run: the launcher writes it in the run's credentials/ folder)")
     p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint to connect to (repeatable)")
     p.add_argument("--listen", action="append", default=[], help="Zenoh endpoint to listen on (repeatable)")
     a = p.parse_args(argv)
 
     cfg = read_config(a.config)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher stops us (stop message / SIGTERM)
-    bus = Bus(cfg.bus(tuple(a.connect), tuple(a.listen)))
+    if not cfg.secure:
+        print("warning: an insecure run (--insecure): unauthenticated links and messages", flush=True)
+    try:
+        bus = open_bus(cfg, m.agent_role(a.robot), a.credentials, tuple(a.connect), tuple(a.listen))
+    except VsformError as exc:
+        print(f"error: {exc}", flush=True)
+        return 2
     stop = {"now": False}
 
     def on_term(signum: int, frame: FrameType | None) -> None:

@@ -7,6 +7,12 @@ listening locators over that link and connect directly: a full mesh on loopback)
 Publishers use ``CongestionControl.BLOCK`` and reliable delivery: with Zenoh's default drop-when-congested,
 bursts of express messages lost up to half of them on this kind of machine (see DEPENDENCIES.md);
 the lockstep clock must lose none.
+
+Security (:mod:`vsform.runtime.security`, docs/security.md): a ``BusConfig`` with ``tls`` makes every
+link Zenoh TLS with mutual authentication (``tls/`` endpoints only; a plain one is refused) and, with
+``acl``, applies Zenoh's access control; a ``Bus`` with a ``Sealer`` signs every payload it sends
+(``seal``) and hands on only the payloads whose signature, sender, run and sequence ``open`` accepts
+(the others are dropped and counted by the sealer), each :class:`Item` naming its authenticated sender.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from vsform.errors import CommunicationError
 
@@ -27,6 +33,15 @@ if TYPE_CHECKING:
     from vsform.runtime.messages import BaseMessage
 
 LOOPBACK = "tcp/127.0.0.1:0"
+LOOPBACK_TLS = "tls/127.0.0.1:0"
+
+
+class Sealer(Protocol):
+    """Signs what a process sends and checks what it receives (:class:`vsform.runtime.security.Auth`)."""
+
+    def seal(self, key: str, body: bytes) -> bytes: ...
+
+    def open(self, key: str, data: bytes) -> tuple[str, bytes] | None: ...
 
 
 def import_zenoh() -> Any:
@@ -54,17 +69,31 @@ class BusConfig:
     listen: tuple[str, ...] = (LOOPBACK,)
     connect: tuple[str, ...] = ()
     listen_must_succeed: bool = False
+    tls: dict[str, Any] | None = field(default=None, repr=False)
+    """Zenoh's ``transport.link.tls`` section (certificates and keys inline, base64): TLS links only."""
+    acl: dict[str, Any] | None = field(default=None, repr=False)
+    """Zenoh's ``access_control`` section (by certificate common name); needs ``tls``."""
 
     def zenoh_config(self) -> Any:
-        """The Zenoh configuration: peer mode, these endpoints, no multicast scouting, no shared memory."""
+        """The Zenoh configuration: peer mode, these endpoints, no multicast scouting, no shared memory;
+        with ``tls``, TLS links only (mutual authentication) and the access control ``acl``."""
         zenoh = import_zenoh()
-        data = {
+        transport: dict[str, Any] = {"shared_memory": {"enabled": False}}
+        data: dict[str, Any] = {
             "mode": "peer",
             "listen": {"endpoints": list(self.listen), "exit_on_failure": self.listen_must_succeed},
             "connect": {"endpoints": list(self.connect)},
             "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": True}},
-            "transport": {"shared_memory": {"enabled": False}},
+            "transport": transport,
         }
+        if self.tls is not None:
+            plain = [e for e in (*self.listen, *self.connect) if not e.startswith("tls/")]
+            if plain:
+                raise CommunicationError(f"{', '.join(plain)}: not a TLS endpoint; an authenticated run uses "
+                                         "tls/HOST:PORT endpoints only (plain ones need --insecure)")
+            transport["link"] = {"protocols": ["tls"], "tls": self.tls}
+            if self.acl is not None:
+                data["access_control"] = self.acl
         return zenoh.Config.from_json5(json.dumps(data))
 
 
@@ -77,6 +106,8 @@ class Item:
     key: str
     payload: bytes = b""
     alive: bool | None = None
+    sender: str | None = None
+    """The authenticated role that sent it (None in an insecure run)."""
 
 
 @dataclass
@@ -85,6 +116,8 @@ class Bus:
 
     config: BusConfig
     inbox: queue.Queue[Item] = field(default_factory=queue.Queue)
+    auth: Sealer | None = None
+    """Signs every payload sent and checks every payload received (None: an insecure run)."""
 
     def __post_init__(self) -> None:
         zenoh = import_zenoh()
@@ -105,6 +138,8 @@ class Bus:
         with self._lock:
             if self._closed:
                 return
+            if self.auth is not None:  # under the lock: the sequence numbers go out in order
+                payload = self.auth.seal(key, payload)
             pub = self._publishers.get(key)
             if pub is None:
                 pub = self.session.declare_publisher(
@@ -118,10 +153,16 @@ class Bus:
     def subscribe(self, key: str, tag: str, remote_only: bool = False) -> None:
         """Deliver every sample on ``key`` (wildcards allowed) to the inbox as ``Item(tag, key, payload)``;
         ``remote_only``: not the samples this session publishes itself."""
-        inbox = self.inbox
+        inbox, auth = self.inbox, self.auth
 
         def cb(sample: Any) -> None:
-            inbox.put(Item(tag, str(sample.key_expr), sample.payload.to_bytes()))
+            key = str(sample.key_expr)
+            if auth is None:
+                inbox.put(Item(tag, key, sample.payload.to_bytes()))
+                return
+            opened = auth.open(key, sample.payload.to_bytes())  # None: dropped (and counted by auth)
+            if opened is not None:
+                inbox.put(Item(tag, key, opened[1], sender=opened[0]))
 
         if remote_only:
             self._keep.append(self.session.declare_subscriber(key, cb, allowed_origin=self._zenoh.Locality.REMOTE))
@@ -157,6 +198,19 @@ class Bus:
             item = self.get(0.5 if wait is None else min(wait, 0.5))
             if item is not None:
                 dispatch(item)
+        return True
+
+    def peers(self) -> int:
+        """How many Zenoh peers this session has a link with now (authenticated ones only, with TLS)."""
+        return len(list(self.session.info.peers_zid()))
+
+    def wait_for_peer(self, timeout: float) -> bool:
+        """Wait until this session has a link with at least one peer (True), or ``timeout`` seconds (False)."""
+        deadline = time.monotonic() + timeout
+        while self.peers() == 0:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.05)
         return True
 
     def get(self, timeout: float | None) -> Item | None:

@@ -1,6 +1,8 @@
 """What every process of a run is told: the run id, the resolved scenario, the clock, the endpoints,
-the timeouts and the faults to inject. One JSON file, written by the launcher (``launch.json`` in the
-output directory), read by ``python -m vsform.runtime.<agent|world|recorder> CONFIG``.
+the timeouts, the faults to inject and the run's public security material (its CA certificate and
+every process's public signing key; the private parts are in each process's own credentials file,
+:mod:`vsform.runtime.security`). One JSON file, written by the launcher (``launch.json`` in the output
+directory), read by ``python -m vsform.runtime.<agent|world|recorder> CONFIG --credentials FILE``.
 """
 
 from __future__ import annotations
@@ -42,6 +44,31 @@ class Faults(BaseModel):
         return self
 
 
+class SecurityConfig(BaseModel):
+    """The public half of a run's security (docs/security.md): nothing here is secret.
+
+    ``tls``: every link is Zenoh TLS with mutual authentication against the run's own CA (``ca``, PEM),
+    Zenoh's access control admits each process by its certificate's common name (its role) to what its
+    role may publish, and every message is signed by its sender (Ed25519; ``keys``: role -> public key,
+    hex). ``insecure`` (``--insecure``): plain TCP, no access control, unsigned messages -- anyone who
+    can reach an endpoint can drive the robots.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    mode: Literal["tls", "insecure"] = Field(description="tls (authenticated; the default) | insecure")
+    ca: str = Field("", description="the run's CA certificate (PEM); tls only")
+    keys: dict[str, str] = Field(default_factory=dict, description="role -> Ed25519 public key (hex); tls only")
+    acl: bool = Field(True, description="tls: Zenoh's access control on every link besides the message checks "
+                      "(off only to test the message checks alone)")
+
+    @model_validator(mode="after")
+    def _complete(self) -> SecurityConfig:
+        if self.mode == "tls" and (not self.ca or not self.keys):
+            raise ValueError("mode tls: expected the run's CA certificate and its public keys")
+        return self
+
+
 class RuntimeConfig(BaseModel):
     """The configuration of one run of ``vsform launch`` (shared by all its processes)."""
 
@@ -64,6 +91,11 @@ class RuntimeConfig(BaseModel):
     remote: tuple[int, ...] = Field((), description="robots whose agents the launcher does not start")
     out: str | None = Field(None, description="directory the recorder writes into")
     watch_launcher: bool = Field(True, description="stop when the launcher's session ends")
+    security: SecurityConfig = Field(description="tls (default) or insecure, with the run's public keys")
+
+    @property
+    def secure(self) -> bool:
+        return self.security.mode == "tls"
 
     def bus(self, connect: tuple[str, ...] | None = None, listen: tuple[str, ...] | None = None) -> BusConfig:
         """The Zenoh endpoints of one process (the run's, unless overridden on its command line)."""

@@ -1,12 +1,27 @@
 """``vsform launch``: one agent process per robot, the world and the recorder, over Zenoh.
 
-The launcher opens the hub: a Zenoh peer listening on ``tcp/127.0.0.1:<a free port>`` (or
+The launcher opens the hub: a Zenoh peer listening on ``tls/127.0.0.1:<a free port>`` (or
 ``LaunchOptions.listen``). Every other process is a peer that listens on its own loopback port and
 connects to the hub (and to ``LaunchOptions.connect``); gossip over those links makes a full mesh, with
 multicast scouting off, so nothing leaves the machine unless an endpoint says so. To run some agents on
-other machines, listen on a reachable address (``--listen tcp/0.0.0.0:7447``), name them ``--remote``,
-and start each there with ``python -m vsform.runtime.agent launch.json --robot I --connect
-tcp/<this host>:7447 --listen tcp/<that host>:0`` (``launch.json`` is written in the output directory).
+other machines, listen on a reachable address (``--listen tls/0.0.0.0:7447``), name them ``--remote``,
+and start each there as :func:`remote_instructions` says: ``python -m vsform.runtime.agent launch.json
+--robot I --credentials agent-I.json --connect tls/<this host>:7447 --listen tls/<that host>:0``, with
+``launch.json`` and ``credentials/agent-I.json`` of the output directory copied there.
+
+Security (:mod:`vsform.runtime.security`, docs/security.md): each launch makes its own CA and
+credentials, one file per process (mode 0600, ``<out>/credentials/``, removed when the run ends); the
+links are TLS with mutual authentication, Zenoh's access control admits each process to what its role
+may publish, and every message is signed by its sender. Plain ``tcp/`` endpoints are refused unless
+``LaunchOptions.insecure`` (``--insecure``), which turns all of it off, with an
+:class:`InsecureBusWarning`.
+
+A run that does not complete as asked -- the world or the recorder fails, an agent is lost (one not
+killed on purpose by ``--kill``), a robot's agent never takes part -- raises :class:`LaunchFailedError`,
+naming the root cause (the failing process's exit and last log lines; a full disk as "no space left
+on <path>"), after what was recorded has been kept with the logs, marked ``complete: false``
+(runtime.json's ``info``): in ``failed_out`` (default: ``NAME.failed`` beside the output directory
+when that is the command line's temporary ``.NAME.*.partial`` one; else the output directory itself).
 
 Ctrl-C (SIGTERM too, from the CLI): the launcher publishes a stop message, and publishes it again
 every ``STOP_REPEAT`` seconds while any process of the run is still there -- Zenoh keeps no history, so
@@ -22,25 +37,32 @@ until they all are (so that none is left unknown to the launcher), then handled 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import errno
+import json
 import os
 import re
 import secrets
+import shutil
 import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from vsform.config.scenario import Scenario
-from vsform.errors import CommunicationError, ScenarioError
+from vsform.errors import CommunicationError, ScenarioError, SimulationError
+from vsform.io import atomic_path, umask
 from vsform.runtime import messages as m
-from vsform.runtime.bus import LOOPBACK, Bus, BusConfig, free_port
-from vsform.runtime.config import Clock, Faults, RuntimeConfig
+from vsform.runtime import security as sec
+from vsform.runtime.bus import LOOPBACK, LOOPBACK_TLS, Bus, BusConfig, free_port
+from vsform.runtime.config import Clock, Faults, RuntimeConfig, SecurityConfig
 
 EXIT_GRACE = 5.0
 """Seconds the launcher gives its processes to end on their own before SIGTERM (then as long before SIGKILL)."""
@@ -49,6 +71,30 @@ STOP_REPEAT = 0.5
 STOP_WAIT = 20.0
 """Seconds after a stop the launcher waits for the run to wind down before it ends what is left."""
 WILDCARD_HOSTS = ("0.0.0.0", "[::]", "::")
+LOG_TAIL = 6
+"""Lines of a failing process's log quoted in the message of :class:`LaunchFailedError`."""
+INSECURE_TEXT = ("--insecure: this run is unauthenticated -- plain TCP links, no access control, unsigned "
+                 "messages: anyone who can reach its endpoints can read the bus, drive the robots and forge "
+                 "poses and states")
+
+
+class InsecureBusWarning(UserWarning):
+    """A launch with ``insecure=True``: anyone who can reach its endpoints can drive its robots."""
+
+
+class LaunchFailedError(SimulationError):
+    """A launch that did not complete as asked (exit 1 on the command line, as a failed run).
+
+    Attributes
+    ----------
+    out : where what was recorded and the logs were kept (``complete: false`` in runtime.json)
+    reasons : one line per root cause (the message adds each failing process's last log lines)
+    """
+
+    def __init__(self, message: str, out: Path, reasons: list[str]) -> None:
+        super().__init__(message)
+        self.out = out
+        self.reasons = reasons
 
 
 @dataclass(frozen=True)
@@ -57,7 +103,7 @@ class LaunchOptions:
 
     clock: Clock = "lockstep"
     listen: str | None = None
-    """The hub's endpoint (default ``tcp/127.0.0.1:<free port>``)."""
+    """The hub's endpoint (default ``tls/127.0.0.1:<free port>``; ``tcp/...`` only with ``insecure``)."""
     connect: tuple[str, ...] = ()
     """Further endpoints every process connects to."""
     remote: tuple[int, ...] = ()
@@ -69,6 +115,10 @@ class LaunchOptions:
     gather: float = 0.25
     faults: Faults = field(default_factory=Faults)
     python: str = sys.executable
+    insecure: bool = False
+    """Plain TCP, no access control, unsigned messages (``--insecure``; the default is authenticated)."""
+    acl: bool = True
+    """With security: Zenoh's access control too (off only to test the message checks on their own)."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +133,11 @@ class LaunchOutcome:
     returncodes: dict[str, int | None]
     hub: str
     wall_s: float
+    secure: bool = True
+    """Whether the run was authenticated (False: ``--insecure``)."""
+    security: dict[str, Any] = field(default_factory=dict)
+    """The launcher's own message-check counters (:meth:`vsform.runtime.security.Auth.summary`); the
+    world's, the agents' and the recorder's are in runtime.json (``runtime.security``)."""
 
 
 def check_launchable(sc: Scenario, options: LaunchOptions) -> None:
@@ -109,9 +164,23 @@ def check_launchable(sc: Scenario, options: LaunchOptions) -> None:
         raise ScenarioError(f"--run-id: expected 1-64 letters, digits, '_' or '-'; got {options.run_id!r}")
     if options.remote and options.listen is None:
         raise ScenarioError(f"--remote {', '.join(map(str, options.remote))}: give --listen ENDPOINT too (e.g. "
-                            "tcp/0.0.0.0:7447), the hub the remote agents connect to")
+                            "tls/0.0.0.0:7447), the hub the remote agents connect to")
     if set(options.remote) & set(options.faults.join):
         raise ScenarioError("--join: a remote agent joins when it is started there; do not name it in --join")
+    endpoints = [("--listen", options.listen)] if options.listen is not None else []
+    endpoints += [("--connect", e) for e in options.connect]
+    for name, ep in endpoints:
+        proto = ep.split("/", 1)[0]
+        if not options.insecure and proto != "tls":
+            raise ScenarioError(
+                f"{name} {ep}: a plain endpoint, unauthenticated: anyone who can reach it could drive the robots; "
+                f"use tls/{ep.split('/', 1)[-1]} (mutual TLS with this run's own certificates, the default) or "
+                "pass --insecure to run without authentication")
+        if options.insecure and proto == "tls":
+            raise ScenarioError(f"{name} {ep}: --insecure runs plain endpoints (tcp/...); drop --insecure to use TLS")
+    if not options.insecure and not sec.HAVE_CRYPTOGRAPHY:  # pragma: no cover - depends on the installation
+        raise ScenarioError("an authenticated launch needs the cryptography package: pip install 'vsform[runtime]' "
+                            "(or pass --insecure)")
 
 
 def default_run_id(sc: Scenario) -> str:
@@ -126,6 +195,7 @@ class _Children:
         self.logs = logs
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self._files: list[IO[bytes]] = []
+        self.ended: set[str] = set()  # the roles the launcher itself had to end
 
     def start(self, role: str, argv: list[str]) -> None:
         self.logs.mkdir(parents=True, exist_ok=True)
@@ -164,26 +234,37 @@ class _Children:
             if not alive:
                 break
             for r in alive:
+                self.ended.add(r)
                 with contextlib.suppress(ProcessLookupError):
                     self.procs[r].send_signal(sig)
             self.wait(alive, grace if sig == signal.SIGTERM else 10.0)
 
     def close(self) -> None:
-        for p in self.procs.values():
+        for r, p in self.procs.items():
             if p.poll() is None:
+                self.ended.add(r)
                 p.kill()
                 p.wait(10)
         for f in self._files:
             f.close()
 
 
-def open_hub(options: LaunchOptions, tries: int = 5) -> tuple[Bus, str]:
-    """The launcher's session, listening on the hub endpoint (a free loopback port unless given)."""
+def open_hub(options: LaunchOptions, tries: int = 5, *, run: str = "", security: SecurityConfig | None = None,
+             credentials: sec.Credentials | None = None) -> tuple[Bus, str]:
+    """The launcher's session, listening on the hub endpoint (a free loopback port unless given); with
+    ``security`` and the launcher's ``credentials``, TLS, access control and sealed messages."""
     last: Exception | None = None
+    secure = security is not None and security.mode == "tls" and credentials is not None
     for _ in range(tries if options.listen is None else 1):
-        endpoint = options.listen or f"tcp/127.0.0.1:{free_port()}"
+        endpoint = options.listen or f"{'tls' if secure else 'tcp'}/127.0.0.1:{free_port()}"
         try:
-            return Bus(BusConfig(listen=(endpoint,), connect=options.connect, listen_must_succeed=True)), endpoint
+            if not secure:
+                return Bus(BusConfig(listen=(endpoint,), connect=options.connect, listen_must_succeed=True)), endpoint
+            assert security is not None and credentials is not None
+            config = BusConfig(listen=(endpoint,), connect=options.connect, listen_must_succeed=True,
+                               tls=sec.zenoh_tls(security.ca, credentials),
+                               acl=sec.zenoh_acl(run, sec.robots_of(security)) if security.acl else None)
+            return Bus(config, auth=sec.Auth.of(security, run, credentials)), endpoint
         except CommunicationError as exc:  # the port was taken meanwhile: try another
             last = exc
     raise CommunicationError(f"could not open the hub: {last}")
@@ -196,6 +277,8 @@ def _peer_listen(endpoint: str) -> tuple[str, ...]:
     host = re.sub(r":\d+$", "", endpoint)
     if host in ("tcp/127.0.0.1", "tcp/localhost"):
         return (LOOPBACK,)
+    if host in ("tls/127.0.0.1", "tls/localhost"):
+        return (LOOPBACK_TLS,)
     return (f"{host}:0",)
 
 
@@ -222,6 +305,36 @@ def connect_hint(listen: str, host: str | None = None) -> str:
     if host is None:
         host = socket.gethostname() or "<this-host>"
     return f"{match['proto']}{host}{match['rest'] or ''}"
+
+
+def remote_command(robot: int, options: LaunchOptions, host: str | None = None) -> str:
+    """The command that starts robot ``robot``'s agent on another machine, in the folder where
+    ``launch.json`` (and, unless insecure, ``agent-<robot>.json``, its credentials) were copied."""
+    if options.listen is None:
+        raise ScenarioError("--remote: give --listen ENDPOINT too, the hub the remote agents connect to")
+    proto = options.listen.split("/", 1)[0]
+    creds = "" if options.insecure else f" --credentials {m.agent_role(robot)}.json"
+    return (f"python -m vsform.runtime.agent launch.json --robot {int(robot)}{creds} --connect "
+            f"{connect_hint(options.listen, host)} --listen {proto}/<its-address>:0")
+
+
+def remote_files(out: Path, robot: int, options: LaunchOptions) -> list[Path]:
+    """The files to copy to the machine of robot ``robot``'s agent: launch.json and its credentials."""
+    files = [Path(out) / "launch.json"]
+    if not options.insecure:
+        files.append(sec.credentials_path(out, m.agent_role(robot)))
+    return files
+
+
+def remote_instructions(out: Path, options: LaunchOptions, host: str | None = None) -> str:
+    """What the operator is told for ``--remote`` agents: the files to copy and the command to start each."""
+    lines = [f"waiting for the remote agents {sorted(options.remote)}; on each one's machine, in one folder:"]
+    for r in sorted(options.remote):
+        files = remote_files(out, r, options)
+        keep = "" if options.insecure else " (the credentials are private: copy them by scp/ssh and keep them mode 600)"
+        lines.append(f"  robot {r}: copy {' and '.join(map(str, files))}{keep}, then run")
+        lines.append(f"    {remote_command(r, options, host)}")
+    return "\n".join(lines)
 
 
 @contextlib.contextmanager
@@ -276,6 +389,7 @@ def launch(
     *,
     progress: Callable[[float, float], None] | None = None,
     on_start: Callable[[dict[str, int]], None] | None = None,
+    failed_out: str | Path | None = None,
 ) -> LaunchOutcome:
     """Run a scenario as one process per robot, a world and a recorder; write the results into ``out``.
 
@@ -283,9 +397,12 @@ def launch(
     ----------
     scenario : with a ``sample_period`` (the law runs every sample_period seconds)
     out : directory for result.nc, trajectory.csv, index.csv, scenario.yaml, runtime.json, launch.json, logs/
-    options : clock, endpoints, timeouts, faults (:class:`LaunchOptions`)
+        (and, while the run lasts, credentials/)
+    options : clock, endpoints, timeouts, faults, security (:class:`LaunchOptions`)
     progress : called with (t, duration) as the recorder's samples go by
     on_start : called once with the process ids by role ('world', 'recorder', 'agent-3', ...)
+    failed_out : where a run that fails is kept (see the module docstring; default ``NAME.failed``
+        beside a command line's ``.NAME.*.partial`` directory, else ``out`` itself)
 
     Returns
     -------
@@ -296,7 +413,9 @@ def launch(
     ScenarioError
         If the scenario or the options cannot be launched.
     CommunicationError
-        If the hub cannot be opened, or the world or the recorder fails.
+        If the hub cannot be opened.
+    LaunchFailedError
+        If the run did not complete as asked (what was recorded is kept, marked ``complete: false``).
     KeyboardInterrupt
         On a second Ctrl-C (every process is killed; the caller discards ``out``).
     """
@@ -306,19 +425,34 @@ def launch(
     out.mkdir(parents=True, exist_ok=True)
     run = options.run_id or default_run_id(scenario)
     data = scenario.to_dict()
-    hub, endpoint = open_hub(options)
+    private: dict[str, sec.Credentials] = {}
+    if options.insecure:
+        warnings.warn(INSECURE_TEXT, InsecureBusWarning, stacklevel=2)
+        security = SecurityConfig(mode="insecure")
+    else:
+        security, private = sec.issue(run, m.roles_of(scenario.n_robots), valid_s=10 * scenario.duration + 7 * 86400)
+        security = security.model_copy(update={"acl": options.acl})
+    hub, endpoint = open_hub(options, run=run, security=security, credentials=private.get(m.LAUNCHER))
     t_start = time.monotonic()
     children = _Children(out / "logs")
     interrupted = False
+    lost_at: dict[int, float] = {}
+    done: m.DoneMsg | None = None
+    codes: dict[str, int | None] = {}
+    hub_security: dict[str, Any] = {}
     try:
-        cfg = RuntimeConfig(
-            run=run, scenario=data, digest=m.scenario_digest(data), clock=options.clock,
-            connect=(_connectable(endpoint), *options.connect), listen=_peer_listen(endpoint),
-            command_timeout=options.command_timeout,
-            step_timeout=options.step_timeout, startup_timeout=options.startup_timeout, gather=options.gather,
-            faults=options.faults, remote=tuple(options.remote), out=str(out),
-        )
-        cfg_path = cfg.write(out / "launch.json")
+        try:
+            cfg = RuntimeConfig(
+                run=run, scenario=data, digest=m.scenario_digest(data), clock=options.clock,
+                connect=(_connectable(endpoint), *options.connect), listen=_peer_listen(endpoint),
+                command_timeout=options.command_timeout,
+                step_timeout=options.step_timeout, startup_timeout=options.startup_timeout, gather=options.gather,
+                faults=options.faults, remote=tuple(options.remote), out=str(out), security=security,
+            )
+            cfg_path = cfg.write(out / "launch.json")
+            paths = sec.write_credentials(out, {r: c for r, c in private.items() if r != m.LAUNCHER})
+        except OSError as exc:
+            raise _os_failure(exc, out) from None
         hub.subscribe(m.world_key(run, "event"), "event")
         hub.subscribe(m.world_key(run, "done"), "done")
         hub.subscribe(m.world_key(run, "truth"), "truth")
@@ -326,15 +460,20 @@ def launch(
         py = [options.python, "-m"]
         stop = _Stop(hub, run)
 
+        def creds(role: str) -> list[str]:
+            return ["--credentials", str(paths[role])] if role in paths else []
+
         def start_agent(r: int) -> None:
-            if f"agent-{r}" not in children.procs:
-                children.start(f"agent-{r}", [*py, "vsform.runtime.agent", str(cfg_path), "--robot", str(r)])
+            role = m.agent_role(r)
+            if role not in children.procs:
+                children.start(role, [*py, "vsform.runtime.agent", str(cfg_path), "--robot", str(r), *creds(role)])
 
         late = dict(options.faults.join)
         try:
             with _signals_held():
-                children.start("world", [*py, "vsform.runtime.world", str(cfg_path)])
-                children.start("recorder", [*py, "vsform.runtime.recorder", str(cfg_path), "--out", str(out)])
+                children.start("world", [*py, "vsform.runtime.world", str(cfg_path), *creds(m.WORLD)])
+                children.start("recorder", [*py, "vsform.runtime.recorder", str(cfg_path), "--out", str(out),
+                                            *creds(m.RECORDER)])
                 for r in range(1, scenario.n_robots + 1):
                     if r not in options.remote and r not in late:
                         start_agent(r)
@@ -344,7 +483,6 @@ def launch(
             interrupted = True
             stop.ask("interrupted (Ctrl-C)")
         t_run0: float | None = None
-        done: m.DoneMsg | None = None
         while True:
             try:
                 recorder, world = children.procs.get("recorder"), children.procs.get("world")
@@ -369,18 +507,21 @@ def launch(
                         progress(m.decode(item.payload, run=run, expect=m.TruthMsg).t, scenario.duration)
                 elif item.tag == "event":
                     try:
-                        ev = m.decode(item.payload, run=run, expect=m.EventMsg)
+                        ev = m.decode(item.payload, run=run, key=item.key, expect=m.EventMsg, sender=item.sender)
                     except m.MalformedMessageError:
                         continue
-                    if ev.what == "started" and ev.source == "world":
+                    if ev.source != "world":
+                        continue
+                    if ev.what == "started":
                         t_run0 = time.monotonic()
-                    elif (ev.what == "join_due" and ev.robot is not None and ev.robot in late
-                          and stop.reason is None):
+                    elif ev.what == "agent_lost" and ev.robot is not None:
+                        lost_at.setdefault(ev.robot, ev.t)
+                    elif ev.what == "join_due" and ev.robot is not None and ev.robot in late and stop.reason is None:
                         start_agent(ev.robot)
                         del late[ev.robot]
                 elif item.tag == "done":
                     with contextlib.suppress(m.MalformedMessageError):
-                        done = m.decode(item.payload, run=run, expect=m.DoneMsg)
+                        done = m.decode(item.payload, run=run, key=item.key, expect=m.DoneMsg)
             except KeyboardInterrupt:
                 if interrupted:  # the second Ctrl-C: no more waiting
                     raise
@@ -394,13 +535,170 @@ def launch(
         codes = children.returncodes()
     finally:
         children.close()
+        hub_security = sec.security_summary(hub) or {}
         hub.close()
-    world_rc, rec_rc = codes.get("world"), codes.get("recorder")
+        sec.remove_credentials(out)  # every process that needed them has ended; a copied one is of no use now
+    outcome = LaunchOutcome(out=out, run=run, complete=bool(done is not None and done.complete),
+                            interrupted=interrupted, t_end=None if done is None else done.t_end, returncodes=codes,
+                            hub=endpoint, wall_s=time.monotonic() - t_start, secure=not options.insecure,
+                            security=hub_security)
+    reasons = _failures(scenario, options, out, outcome, done, lost_at, children.ended)
+    if reasons:
+        raise _keep_failed(out, failed_out, reasons, outcome)
+    if not outcome.complete and not interrupted:  # the world ended well, but its done did not reach the hub
+        recorded = _recorded_info(out)
+        if not recorded.get("complete"):
+            raise _keep_failed(out, failed_out, [(m.WORLD, "the run ended without the world's last word (its "
+                                                  "done message)")], outcome)
+        outcome = dataclasses.replace(outcome, complete=True)
+    return outcome
+
+
+def _recorded_info(out: Path) -> dict[str, Any]:
+    """The ``info`` of the recorder's runtime.json (empty when there is none)."""
+    try:
+        info = json.loads((out / "runtime.json").read_text(encoding="utf-8")).get("info", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return info if isinstance(info, dict) else {}
+
+
+# -------------------------------------------------------------------------------------------- failures
+def _exit_text(rc: int | None) -> str:
+    if rc is None:
+        return "still running"
+    if rc < 0:
+        with contextlib.suppress(ValueError):
+            return f"exit {rc}: killed by {signal.Signals(-rc).name}"
+    return f"exit {rc}"
+
+
+def _log_tail(out: Path, role: str, lines: int = LOG_TAIL) -> list[str]:
+    """The last non-empty lines of a process's log (each at most 200 characters)."""
+    try:
+        text = (out / "logs" / f"{role}.log").read_bytes()[-16384:].decode("utf-8", errors="replace")
+    except OSError:
+        return []
+    tail = [ln.rstrip() for ln in text.splitlines() if ln.strip()][-lines:]
+    return [ln if len(ln) <= 200 else ln[:197] + "..." for ln in tail]
+
+
+_NO_SPACE = re.compile(r"no space left on (?P<path>\S.*?)\s*$", re.IGNORECASE)
+
+
+def _no_space(out: Path, tail: list[str]) -> str | None:
+    """"no space left on <path>" when a process's log says so, or the output's file system is full."""
+    for line in reversed(tail):
+        match = _NO_SPACE.search(line)
+        if match and "device" not in match["path"]:
+            return f"no space left on {match['path']}"
+        if "[Errno 28]" in line or "No space left on device" in line:
+            where = re.search(r"'([^']+)'\s*$", line)
+            return f"no space left on {where[1] if where else out}"
+    with contextlib.suppress(OSError):
+        if shutil.disk_usage(out).free < 64 * 1024:
+            return f"no space left on {out}"
+    return None
+
+
+def _failures(sc: Scenario, options: LaunchOptions, out: Path, outcome: LaunchOutcome, done: m.DoneMsg | None,
+              lost_at: dict[int, float], ended: set[str]) -> list[tuple[str, str]]:
+    """(role, root cause) of each way the run did not complete as asked (empty: it did)."""
+    codes, reasons = outcome.returncodes, []
+    rec_rc, world_rc = codes.get("recorder"), codes.get("world")
     if rec_rc != 0:
-        raise CommunicationError(f"the recorder failed (exit {rec_rc}); see {out / 'logs' / 'recorder.log'}")
-    if world_rc != 0 and not interrupted:
-        raise CommunicationError(f"the world process failed (exit {world_rc}); see {out / 'logs' / 'world.log'}; "
-                                 f"the results up to its last sample are in {out}")
-    return LaunchOutcome(out=out, run=run, complete=bool(done is not None and done.complete), interrupted=interrupted,
-                         t_end=None if done is None else done.t_end, returncodes=codes, hub=endpoint,
-                         wall_s=time.monotonic() - t_start)
+        full = _no_space(out, _log_tail(out, m.RECORDER))
+        cause = f": {full}" if full else ""
+        reasons.append((m.RECORDER, f"the recorder failed ({_exit_text(rec_rc)}){cause}"))
+    if world_rc != 0 and not outcome.interrupted:
+        reasons.append((m.WORLD, f"the world process failed ({_exit_text(world_rc)})"))
+    if outcome.interrupted or world_rc != 0 or done is None:
+        return reasons
+    killed = set(options.faults.kill)
+    members = set(done.counts.get("members_at_end") or [])
+    for r in range(1, sc.n_robots + 1):
+        role = m.agent_role(r)
+        if r in killed or r in members:
+            continue
+        rc = codes.get(role)
+        where = "remote " if r in options.remote else ""
+        if r in lost_at:
+            reasons.append((role, f"robot {r}'s {where}agent was lost at t = {lost_at[r]:g} s"
+                            + (f" ({_exit_text(rc)})" if role in codes and role not in ended else "")))
+        else:
+            reasons.append((role, f"robot {r}'s {where}agent never took part"
+                            + (f" ({_exit_text(rc)})" if role in codes and role not in ended
+                               else f" (not up within the start-up timeout, {options.startup_timeout:g} s)")))
+    if not reasons and not done.complete:
+        reasons.append((m.WORLD, f"the world stopped the run at t = {done.t_end:g} s: "
+                        f"{done.counts.get('stop_reason') or 'no reason given'}"))
+    return reasons
+
+
+def _os_failure(exc: OSError, out: Path) -> Exception:
+    """An error writing the run's own files: a full disk as "no space left on <path>" (a failed launch),
+    any other as it is."""
+    if exc.errno == errno.ENOSPC:
+        return LaunchFailedError(f"no space left on {exc.filename or out}: the launch could not write its files",
+                            out, [f"no space left on {exc.filename or out}"])
+    return exc
+
+
+def _unique(path: Path) -> Path:
+    k = 1
+    candidate = path
+    while candidate.exists():
+        k += 1
+        candidate = path.with_name(f"{path.name}-{k}")
+    return candidate
+
+
+def _open_tree(root: Path) -> None:
+    """Ordinary permissions for a kept tree (a command line's temporary directory is private)."""
+    mask = umask()
+    with contextlib.suppress(OSError):
+        os.chmod(root, 0o777 & ~mask)
+        for dirpath, dirnames, filenames in os.walk(root):
+            for d in dirnames:
+                os.chmod(os.path.join(dirpath, d), 0o777 & ~mask)
+            for f in filenames:
+                if not os.path.islink(os.path.join(dirpath, f)):
+                    os.chmod(os.path.join(dirpath, f), 0o666 & ~mask)
+
+
+def _keep_failed(out: Path, failed_out: str | Path | None, reasons: list[tuple[str, str]],
+                 outcome: LaunchOutcome) -> LaunchFailedError:
+    """Mark what was recorded ``complete: false`` (runtime.json, with the reasons), move it to where a
+    failed run is kept, and make the error that names the root causes with their last log lines."""
+    lines = [r for _, r in reasons]
+    path = out / "runtime.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {"info": {}}
+    except (OSError, ValueError):
+        doc = {"info": {}}
+    info = doc.setdefault("info", {})
+    info.update(complete=False, failure=lines, returncodes=outcome.returncodes)
+    with contextlib.suppress(OSError), atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    home = Path(failed_out) if failed_out is not None else None
+    if home is None:
+        match = re.fullmatch(r"\.(?P<name>.+)\.[^.]+\.partial", out.name)
+        home = out.parent / f"{match['name']}.failed" if match else out
+    if home.resolve() != out.resolve():
+        home = _unique(home)
+        try:
+            os.replace(out, home)
+        except OSError:
+            home = out
+    _open_tree(home)
+    recorded = info.get("runtime", {}).get("samples_recorded") if isinstance(info.get("runtime"), dict) else None
+    text = []
+    for role, reason in reasons:
+        text.append(reason)
+        tail = _log_tail(home, role)
+        if tail:
+            text.append(f"  last lines of {home / 'logs' / (role + '.log')}:")
+            text += [f"    {ln}" for ln in tail]
+    kept = (f"{recorded} output samples" if recorded else "no output sample") + " recorded"
+    text.append(f"{kept}; kept with the logs in {home}/ (complete: false)")
+    return LaunchFailedError("\n".join(text), home, lines)

@@ -30,6 +30,13 @@ Liveliness tokens (Zenoh's, withdrawn by the router when a process dies, even by
     vsform/<run>/ready/robot/<i>/<digest> agent i sees the world and its neighbours, for this scenario
     vsform/<run>/alive/world, vsform/<run>/alive/recorder, vsform/<run>/alive/launcher
     vsform/<run>/ready/recorder/<digest>
+
+Roles (:func:`may_publish`, the policy that :mod:`vsform.runtime.security` enforces on every message
+received, and Zenoh's access control on the links): the world alone publishes poses, truth and done;
+agent i (role ``agent-<i>``) alone publishes ``robot/<i>/cmd``, ``robot/<*>/state/<i>``,
+``robot/<*>/ack/<i>`` and ``robot/<i>/report``; the world and the agents publish events (an event names
+its source, which must be its sender: :func:`decode` with ``sender``); the launcher alone publishes
+the stop; the recorder publishes nothing.
 """
 
 from __future__ import annotations
@@ -99,6 +106,9 @@ class StateMsg(BaseMessage):
     error: Vec3 | None
     rate: Vec3 | None = None
     hears: dict[int, int] = Field(default_factory=dict)
+    pose: list[Finite] | None = Field(None, min_length=3, max_length=5, description="the sender's measured state "
+                                      "(x, y, theta[, v, omega]) at instant k, for its neighbours' safety filters "
+                                      "(vsform.sim.safety); null without safety or before its first pose")
 
 
 class AckMsg(BaseMessage):
@@ -156,6 +166,7 @@ class AgentReport(BaseMessage):
     counts: dict[str, int | float]
     last_step: int
     notes: dict[str, list[str]] = Field(default_factory=dict, description="why the first dropped messages were")
+    security: dict[str, Any] | None = Field(None, description="its message checks (None: an insecure run)")
 
 
 class DoneMsg(BaseMessage):
@@ -185,10 +196,12 @@ MAX_PAYLOAD = 4 << 20
 
 
 @overload
-def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[M]) -> M: ...
+def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[M], sender: str | None = None) -> M: ...
 @overload
-def decode(payload: bytes, *, run: str, key: str | None = None, expect: None = None) -> BaseMessage: ...
-def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[BaseMessage] | None = None) -> BaseMessage:
+def decode(payload: bytes, *, run: str, key: str | None = None, expect: None = None,
+           sender: str | None = None) -> BaseMessage: ...
+def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[BaseMessage] | None = None,
+           sender: str | None = None) -> BaseMessage:
     """Decode and validate one message.
 
     Parameters
@@ -197,6 +210,8 @@ def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[Bas
     run : the run id this process belongs to; a message of another run is malformed
     key : the key expression it arrived on; a robot key (``.../robot/<i>/...``) must carry robot i
     expect : the model the key expression promises (e.g. :class:`StateMsg` on ``.../state``)
+    sender : the authenticated role that sent it (``world``, ``agent-3``...; None in an insecure run):
+        an event must name its sender as its source (:func:`event_source`)
 
     Raises
     ------
@@ -229,7 +244,54 @@ def decode(payload: bytes, *, run: str, key: str | None = None, expect: type[Bas
         said = getattr(msg, "robot", robot)  # the messages of a robot key name their robot; others have none
         if robot is not None and said != robot:
             raise MalformedMessageError(f"key {key} is robot {robot}'s; the message says robot {said}")
+    if sender is not None and isinstance(msg, EventMsg):
+        source, robot = event_source(sender)
+        if msg.source != source or (robot is not None and msg.robot != robot):
+            raise MalformedMessageError(f"an event sent by {sender} says it comes from {msg.source!r} "
+                                        f"(robot {msg.robot})")
     return msg
+
+
+# -------------------------------------------------------------------------------------------- roles
+WORLD, RECORDER, LAUNCHER = "world", "recorder", "launcher"
+ROLE = re.compile(r"^(world|recorder|launcher|agent-[1-9][0-9]{0,8})$")
+
+
+def agent_role(robot: int) -> str:
+    """The role of robot ``robot``'s agent (1-based): ``agent-<robot>``."""
+    return f"agent-{int(robot)}"
+
+
+def roles_of(n_robots: int) -> list[str]:
+    """Every role of a run of ``n_robots`` robots."""
+    return [WORLD, RECORDER, LAUNCHER, *(agent_role(r) for r in range(1, n_robots + 1))]
+
+
+def event_source(role: str) -> tuple[str, int | None]:
+    """The ``source`` (and ``robot``) an event of this sender names: 'world', or 'agent 3' with robot 3."""
+    if role.startswith("agent-"):
+        return f"agent {role[6:]}", int(role[6:])
+    return role, None
+
+
+def may_publish(role: str, key: str, run: str) -> bool:
+    """Whether the process of ``role`` may publish on key expression ``key`` of run ``run`` (the module
+    docstring's roles). Wildcards in ``key`` are never allowed: a received sample names one key."""
+    parts = key.split("/")
+    if len(parts) < 4 or parts[0] != PREFIX or parts[1] != run or any("*" in p or "$" in p for p in parts):
+        return False
+    rest = parts[2:]
+    if role == WORLD:
+        return (rest in (["world", "truth"], ["world", "event"], ["world", "done"])
+                or (len(rest) == 3 and rest[0] == "robot" and rest[1].isdigit() and rest[2] == "pose"))
+    if role == LAUNCHER:
+        return rest == ["control", "stop"]
+    if role.startswith("agent-") and ROLE.match(role):
+        me = role[6:]
+        return (rest == ["world", "event"] or rest in (["robot", me, "cmd"], ["robot", me, "report"])
+                or (len(rest) == 4 and rest[0] == "robot" and rest[1].isdigit() and rest[2] in ("state", "ack")
+                    and rest[3] == me))
+    return False  # the recorder only listens; an unknown role says nothing
 
 
 # --------------------------------------------------------------------------------------------- keys

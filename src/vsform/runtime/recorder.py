@@ -12,6 +12,7 @@ says ``complete: false``).
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import signal
 import sys
@@ -25,11 +26,13 @@ import numpy as np
 
 from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
+from vsform.errors import VsformError
 from vsform.io import atomic_path
 from vsform.result import Result
 from vsform.runtime import messages as m
 from vsform.runtime.bus import Bus, Item
 from vsform.runtime.config import RuntimeConfig, read_config
+from vsform.runtime.security import open_bus, security_summary
 from vsform.sim.sampled import pack_result
 from vsform.timebase import output_grid
 
@@ -91,7 +94,7 @@ class Recorder:
             self.stop_at = time.monotonic() if self.stop_at is None else self.stop_at
             return
         try:
-            msg = m.decode(item.payload, run=self.run, key=item.key)
+            msg = m.decode(item.payload, run=self.run, key=item.key, sender=item.sender)
         except m.MalformedMessageError:
             self.malformed += 1
             return
@@ -133,12 +136,21 @@ class Recorder:
         info = {
             "loop": "runtime", "clock": self.cfg.clock, "plant": self.sc.plant.type,
             "sample_period": self.sc.sample_period, "run": self.run,
-            "complete": bool(self.done is not None and self.done.complete and n_ok == self.system_grid_size()),
+            "complete": bool(self.done is not None and self.done.complete and n_ok == self.system_grid_size()
+                             and not self.members_lost()),
             **{key: world.get(key, 0) for key in ("frames", "frames_dropped", "commands", "commands_lost",
                                                   "commands_saturated")},
             "runtime": self.runtime_info(n_ok),
         }
         return pack_result(self.system, t, states, vel, inputs, self.sc.to_dict(), info)
+
+    def members_lost(self) -> list[int]:
+        """The robots whose agents did not take part to the end -- lost, or never up -- other than those
+        killed on purpose (``--kill``): such a run did not complete as asked."""
+        if self.done is None:
+            return []
+        members = set(self.done.counts.get("members_at_end") or [])
+        return sorted(set(range(1, self.system.n_robots + 1)) - members - set(self.cfg.faults.kill))
 
     def system_grid_size(self) -> int:
         return int(output_grid(self.sc.duration, self.sc.output_step).size)
@@ -155,7 +167,15 @@ class Recorder:
             "events": [{"t": e.t, "source": e.source, "what": e.what, "robot": e.robot, "detail": e.detail}
                        for e in events],
             "recorder_malformed": self.malformed,
+            "members_lost": self.members_lost(),
+            "security": self.security(),
         }
+
+    def security(self) -> dict[str, Any]:
+        """Each process's message checks: what it accepted and dropped, by reason (docs/security.md)."""
+        world = self.done.counts.get("security") if self.done is not None else None
+        return {"mode": self.cfg.security.mode, "recorder": security_summary(self.bus), "world": world,
+                "agents": {str(r): rep.security for r, rep in sorted(self.reports.items())}}
 
     def write(self, out: Path) -> Result:
         """Write result.nc, trajectory.csv, index.csv, scenario.yaml and runtime.json into ``out``."""
@@ -185,10 +205,12 @@ def _json_ready(x: Any) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m vsform.runtime.recorder CONFIG [--out DIR] [--connect EP]... [--listen EP]...``"""
+    """``python -m vsform.runtime.recorder CONFIG [--out DIR] [--credentials FILE] [--connect EP]... [--listen EP]...``
+    """
     p = argparse.ArgumentParser(prog="python -m vsform.runtime.recorder", description="records a run")
     p.add_argument("config")
     p.add_argument("--out", default=None)
+    p.add_argument("--credentials", default=None, help="the recorder's credentials file (an authenticated run)")
     p.add_argument("--connect", action="append", default=[])
     p.add_argument("--listen", action="append", default=[])
     a = p.parse_args(argv)
@@ -196,7 +218,11 @@ def main(argv: list[str] | None = None) -> int:
     cfg = read_config(a.config)
     out = Path(a.out if a.out is not None else (cfg.out or "."))
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run ends by the world's done message
-    bus = Bus(cfg.bus(tuple(a.connect), tuple(a.listen)))
+    try:
+        bus = open_bus(cfg, m.RECORDER, a.credentials, tuple(a.connect), tuple(a.listen))
+    except VsformError as exc:
+        print(f"error: {exc}", flush=True)
+        return 2
     rec = Recorder(cfg, bus)
 
     def on_term(signum: int, frame: FrameType | None) -> None:
@@ -208,7 +234,15 @@ def main(argv: list[str] | None = None) -> int:
         rec.record()
     finally:
         bus.close()
-    rec.write(out)
+    try:
+        rec.write(out)
+    except OSError as exc:  # the launcher quotes this line as the root cause
+        where = exc.filename or out
+        if exc.errno == errno.ENOSPC:
+            print(f"error: could not write the results: no space left on {where}", flush=True)
+        else:
+            print(f"error: could not write the results into {out}: {exc}", flush=True)
+        return 1
     return 0
 
 

@@ -45,9 +45,11 @@ import numpy as np
 
 from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
+from vsform.errors import VsformError
 from vsform.runtime import messages as m
 from vsform.runtime.bus import Bus, Item
 from vsform.runtime.config import RuntimeConfig, read_config
+from vsform.runtime.security import open_bus, security_summary
 from vsform.sim.drive import WheelModel, body_force, body_velocity
 from vsform.sim.sampled import make_plant, robot_profiles, true_mass_inertia
 from vsform.sim.timeline import Chain, Commands, Sensed, Stage, Timeline
@@ -397,14 +399,17 @@ class World:
     def run_loop(self) -> tuple[bool, int]:
         """Run the timeline; returns (complete, number of output samples published)."""
         self.t_wall0 = time.monotonic()
-        self.event("started", detail=f"{self.cfg.clock} clock, members {sorted(self._members(0.0))}")
+        detail = f"{self.cfg.clock} clock, members {sorted(self._members(0.0))}"
+        self.event("started", detail=detail)
+        print(f"started: {detail}", flush=True)  # the log says where the run got to (a failure quotes it)
         return self.timeline.run(Chain(self.stages()), self, pace=self)
 
     def summary(self, complete: bool, samples: int) -> m.DoneMsg:
         counts: dict[str, object] = {**self.timeline.counts, **self.counts}
         wall = time.monotonic() - self.t_wall0 if self.t_wall0 is not None else 0.0
         counts.update(clock=self.cfg.clock, command_timeout=self.command_timeout, wall_s=wall,
-                      members_at_end=sorted(self.members), stop_reason=self.stop_reason, malformed_notes=self.notes)
+                      members_at_end=sorted(self.members), stop_reason=self.stop_reason, malformed_notes=self.notes,
+                      security=security_summary(self.bus))
         if self.lateness:
             lat = np.asarray(self.lateness)
             counts.update(max_lateness_s=float(lat.max()), mean_lateness_s=float(lat.mean()))
@@ -412,9 +417,10 @@ class World:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m vsform.runtime.world CONFIG [--connect EP]... [--listen EP]...``"""
+    """``python -m vsform.runtime.world CONFIG [--credentials FILE] [--connect EP]... [--listen EP]...``"""
     p = argparse.ArgumentParser(prog="python -m vsform.runtime.world", description="the plant and the camera")
     p.add_argument("config")
+    p.add_argument("--credentials", default=None, help="the world's credentials file (an authenticated run)")
     p.add_argument("--connect", action="append", default=[])
     p.add_argument("--listen", action="append", default=[])
     a = p.parse_args(argv)
@@ -426,12 +432,21 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(1)
 
     signal.signal(signal.SIGTERM, on_term)
-    bus = Bus(cfg.bus(tuple(a.connect), tuple(a.listen)))
+    if not cfg.secure:
+        print("warning: an insecure run (--insecure): unauthenticated links and messages", flush=True)
+    try:
+        bus = open_bus(cfg, m.WORLD, a.credentials, tuple(a.connect), tuple(a.listen))
+    except VsformError as exc:
+        print(f"error: {exc}", flush=True)
+        return 2
     try:
         world = World(cfg, bus)
         world.start()
         complete, samples = world.run_loop()
-        bus.put(m.world_key(cfg.run, "done"), world.summary(complete, samples))
+        done = world.summary(complete, samples)
+        bus.put(m.world_key(cfg.run, "done"), done)
+        print(f"done at t = {done.t_end:g} s: {'complete' if complete else 'stopped'}, {samples} samples"
+              + (f" ({world.stop_reason})" if world.stop_reason else ""), flush=True)
         time.sleep(0.1)  # let the last messages leave before the liveliness token goes
     finally:
         bus.close()

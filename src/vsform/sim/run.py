@@ -1,5 +1,7 @@
 """The one dispatcher behind :func:`vsform.simulate`: a scenario to the driver that runs it.
 
+- ``safety`` without sampling: the sampled-data timeline at the filter's ``control_period``, on the
+  ideal plant (:func:`vsform.sim.safety.continuous_as_sampled`);
 - ``leader_follower`` without sampling: the baseline's continuous loop (:mod:`vsform.sim.baselines`);
 - a ``sample_period``, robot profiles or a plant of its own: the sampled-data timeline
   (:mod:`vsform.sim.sampled`);
@@ -15,8 +17,10 @@ from vsform.config.scenario import Scenario
 from vsform.record import record
 from vsform.result import Result
 from vsform.sim.baselines import simulate_leader_follower
+from vsform.sim.budget import check_fits
 from vsform.sim.integrate import SolverOptions, integrate
-from vsform.sim.sampled import realistic_loop_needed, simulate_realistic
+from vsform.sim.safety import continuous_as_sampled
+from vsform.sim.sampled import realistic_loop_needed, simulate_realistic, simulate_sampled
 from vsform.timebase import output_grid
 
 
@@ -48,7 +52,14 @@ def simulate(
     SimulationError
         If the solver fails, the state becomes non-finite, or a desired speed vanishes (names the time
         and the robot).
+    TooLargeError
+        A ScenarioError, before anything runs, if the run cannot fit in the memory available
+        (:func:`vsform.sim.budget.check_fits`: the numbers are in the message).
     """
+    check_fits(scenario)  # refuse, with the numbers, a run that cannot fit -- before the work, not after
+    if scenario.safety is not None and scenario.sample_period is None:
+        # a QP in the loop makes it only piecewise smooth: the law and the filter at control instants
+        return simulate_sampled(continuous_as_sampled(scenario), progress=progress)
     if scenario.leader_follower is not None and scenario.sample_period is None:
         return simulate_leader_follower(scenario, options=options, progress=progress)
     if realistic_loop_needed(scenario):  # sample_period / robot profiles / plant of its own

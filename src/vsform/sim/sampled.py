@@ -37,6 +37,7 @@ from vsform.sim.drive import WheelModel
 from vsform.sim.integrate import SolverOptions, integrate
 from vsform.sim.network import CoupledOverNetwork, uses_network
 from vsform.sim.physics import MujocoPlant
+from vsform.sim.safety import safety_filter
 from vsform.sim.timeline import Actuate, Chain, ControlLaw, LawStage, PlantModel, Stage, Timeline
 from vsform.timebase import output_grid
 
@@ -343,7 +344,8 @@ def simulate_sampled(
     ----------
     scenario : a scenario with a ``sample_period``
     progress : called as ``progress(t, duration)`` about 100 times
-    filters : stages between the law and the wheels (:func:`controller`), e.g. a safety filter
+    filters : stages between the law and the wheels (:func:`controller`); the scenario's ``safety``
+        filter (:mod:`vsform.sim.safety`) comes after them
 
     Returns
     -------
@@ -362,7 +364,9 @@ def simulate_sampled(
     timeline = Timeline(scenario, system, plant)
     law = control_step(scenario, system, timeline.control_t)
     out = Recording(timeline.grid.size, system.n_robots, system.state_size)
-    timeline.run(controller(scenario, system, timeline, law, filters), out, progress=progress)
+    safety = safety_filter(scenario, system, timeline.control_t)  # the last filter: nothing after it undoes it
+    stages = [*filters, safety] if safety is not None else filters
+    timeline.run(controller(scenario, system, timeline, law, stages), out, progress=progress)
     info: dict[str, object] = {"loop": "sampled", "plant": scenario.plant.type,
                                "sample_period": float(scenario.sample_period),  # type: ignore[arg-type]
                                **timeline.counts}
@@ -371,6 +375,8 @@ def simulate_sampled(
     report = law.report()
     if report is not None:  # the network's counts (vsform.sim.network)
         info["network"] = report
+    if safety is not None:  # what the safety filter did (vsform.sim.safety)
+        info["safety"] = safety.report()
     return pack_result(system, timeline.grid, out.state, out.velocity, out.applied, scenario.to_dict(), info)
 
 

@@ -1,7 +1,9 @@
 """Speed and scale of vsform, all measured in one run: robot-steps per second and peak memory.
 
     python benchmarks/bench_speed.py            # one table
-    python benchmarks/bench_speed.py --json     # one JSON object (keys listed in issue 6)
+    python benchmarks/bench_speed.py --json     # one JSON object (keys of issue 6; issue 15 adds
+                                                # threads_robot_steps_per_s {threads: {N: rate}},
+                                                # ensemble_threads_robot_steps_per_s {threads: rate})
     python benchmarks/bench_speed.py --quick    # shorter measurements, no 1e-12 reference solutions
 
 Workload: the kinematic formation law (16) with coupling (the matrices (18)-(20) on the graph), the
@@ -13,6 +15,8 @@ float64. Columns:
   only its step loop is timed (its one-off set-up is not, as the engines' compilation is not);
 * numpy -- the engine's numpy path (:mod:`vsform.engine.numpy_path`);
 * compiled -- the engine's numba path (:mod:`vsform.engine.kernels`), one thread, compilation excluded;
+* threads -- the compiled engine on 1..all of numba's threads (``EngineOptions(threads=...)``) at
+  N = 10^4, 10^5, 10^6 (ring) and for the ensemble, alternating rounds, wall time and CPU time;
 * peak memory -- the rise of the process's peak resident memory (VmHWM, reset once the compiled code
   is loaded) over its resident size before the formation is built, for building it and one compiled
   run of 20 steps with decimated output, measured in a fresh subprocess per N (Linux).
@@ -41,13 +45,17 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+# numpy's BLAS on one thread (the numpy engine is measured on one core); numba's pool keeps every core,
+# the compiled engine's threads are chosen per run (EngineOptions(threads=...)).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 
 import numpy as np
 
 from vsform import paper
 from vsform.engine import HAVE_NUMBA, EngineOptions, Ensemble, large_formation, run_ensemble
+from vsform.engine._jit import max_threads
 from vsform.engine.fixed import initial_phase, place_signals, vc_signals
 from vsform.sim.integrate import SolverOptions
 from vsform.sim.run import simulate
@@ -159,11 +167,52 @@ def textbook_rk4(ens: Ensemble, n_steps: int) -> Callable[[], list[list[float]]]
 # ---------------------------------------------------------------------------------------------------
 
 
-def engine_rate(ens: Ensemble, n_steps: int, backend: str, mode: str = "stage", repeat: int = 3) -> float:
+def engine_rate(ens: Ensemble, n_steps: int, backend: str, mode: str = "stage", repeat: int = 3,
+                threads: int = 1) -> float:
     e = with_duration(ens, n_steps)
-    opt = EngineOptions(step=STEP, backend=backend, law_evaluation=mode)  # type: ignore[arg-type]
+    opt = EngineOptions(step=STEP, backend=backend, law_evaluation=mode, threads=threads)  # type: ignore[arg-type]
     run_ensemble(with_duration(ens, 1), opt)  # compile / warm up
     return best_rate(lambda: run_ensemble(e, opt), n_steps * e.n_robots * e.n_members, repeat)
+
+
+def thread_scaling(quick: bool) -> tuple[dict, dict, dict]:
+    """Robot-steps/s of the compiled engine (law per stage) on 1..all threads, in alternating rounds
+    (1, 2, .., T, then T, .., 1: a change of the machine's load between rounds hits every count alike);
+    the best of the rounds for each. Also the process CPU time per robot-step (all threads), which a
+    loaded machine inflates less than the wall time. Returns ({threads: {N: rate}}, ensembles
+    {threads: rate}, {threads: {N: cpu ns per robot-step}})."""
+    import resource
+
+    def cpu() -> float:
+        r = resource.getrusage(resource.RUSAGE_SELF)
+        return r.ru_utime + r.ru_stime
+
+    most = max_threads()
+    q = 0.25 if quick else 1.0
+    cases = {str(n): (large_formation(n, "ring", duration=1.0, output_step=1.0), s)
+             for n, s in ((10_000, max(20, int(200 * q))), (100_000, max(4, int(20 * q))), (1_000_000, 2))}
+    cases["ensemble"] = (ensemble_of_triangles(10_000), max(20, int(200 * q)))
+    wall: dict = {t: {} for t in range(1, most + 1)}
+    cpu_ns: dict = {t: {} for t in range(1, most + 1)}
+    rounds = 3
+    for key, (ens, n_steps) in cases.items():
+        e = with_duration(ens, n_steps)
+        for t in range(1, most + 1):
+            run_ensemble(with_duration(ens, 1), EngineOptions(step=STEP, threads=t))  # compile / warm up
+        best = {t: (math.inf, math.inf) for t in range(1, most + 1)}
+        for r in range(rounds):
+            for t in (range(1, most + 1) if r % 2 == 0 else range(most, 0, -1)):
+                c0, w0 = cpu(), time.perf_counter()
+                run_ensemble(e, EngineOptions(step=STEP, threads=t))
+                w, c = time.perf_counter() - w0, cpu() - c0
+                best[t] = (min(best[t][0], w), min(best[t][1], c))
+        rs = n_steps * e.n_robots * e.n_members
+        for t in best:
+            wall[t][key] = rs / best[t][0]
+            cpu_ns[t][key] = best[t][1] / rs * 1e9
+    per_n = {str(t): {k: v for k, v in d.items() if k != "ensemble"} for t, d in wall.items()}
+    ens = {str(t): d["ensemble"] for t, d in wall.items()}
+    return per_n, ens, {str(t): d for t, d in cpu_ns.items()}
 
 
 def ensemble_of_triangles(b: int, seed: int = 7) -> Ensemble:
@@ -295,6 +344,12 @@ def main() -> None:
     ens_h = engine_rate(ens_b, n_b, compiled_backend, "hold") if compiled_backend else float("nan")
     result["ensemble_robot_steps_per_s"] = ens_c if compiled_backend else ens_np
     rows.append((f"{b} x 3", "ensemble", None, ens_np, ens_c, ens_h, None))
+    if compiled_backend:
+        thr, thr_ens, thr_cpu = thread_scaling(args.quick)
+        result["threads_robot_steps_per_s"] = thr
+        result["ensemble_threads_robot_steps_per_s"] = thr_ens
+        result["threads_cpu_ns_per_robot_step"] = thr_cpu
+    result["load_average"] = os.getloadavg()[0]
     pc = paper_cases(args.quick)
     result["paper_cases_seconds"] = pc["cold"]
     if args.json:
@@ -316,6 +371,17 @@ def main() -> None:
         r_c = c / ref if ref and c else None
         print(" | ".join([n, g, fmt(t), fmt(npy), fmt(c), fmt(h), fmt(r_np), fmt(r_c),
                           "-" if m is None else f"{m / 2**20:.1f} MiB"]))
+    if compiled_backend:
+        print("\ncompiled engine on threads (law per stage, ring; ensemble: 10^4 x 3), robot-steps/s, "
+              "efficiency = rate / (threads x rate on 1), CPU ns per robot-step (all threads)")
+        keys = [*thr["1"], "ensemble"]
+        print(" | ".join(["threads", *keys, *(f"eff {k}" for k in keys), *(f"cpu ns {k}" for k in keys)]))
+        for t in thr:
+            rates = [*(thr[t][k] for k in keys[:-1]), thr_ens[t]]
+            base1 = [*(thr["1"][k] for k in keys[:-1]), thr_ens["1"]]
+            eff = [r / (int(t) * b) for r, b in zip(rates, base1, strict=True)]
+            print(" | ".join([t, *(fmt(r) for r in rates), *(f"{e:.2f}" for e in eff),
+                              *(f"{thr_cpu[t][k]:.1f}" for k in keys)]))
     dev12 = "-" if pc["deviation_1e12"] is None else f"{pc['deviation_1e12']:.2g} m"
     print(f"\npaper's four Section-4 cases, simulate() (LSODA rtol=atol=1e-9, compiled closed loop): "
           f"{pc['cold']:.2f} s cold (fresh process), {pc['warm']:.2f} s warm; largest position deviation "

@@ -14,19 +14,29 @@ After editing one of those in a checkout, delete ``src/vsform/engine/__pycache__
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+# numba's parallel loops run on OpenMP when it is there (its default layer order: tbb, omp, workqueue).
+# OpenMP's threads spin between parallel regions by default; on a machine shared with other jobs the
+# spinning takes the cores the work needs, so they sleep unless the user said otherwise. Set before
+# numba loads the OpenMP runtime (it reads the variable once).
+os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 
 try:  # pragma: no cover - depends on the environment
     import numba as _numba
     from numba.extending import register_jitable as _register_jitable
 
+    prange = _numba.prange
     HAVE_NUMBA = True
 except ImportError:  # pragma: no cover
     _numba = None  # type: ignore[assignment]
     _register_jitable = None  # type: ignore[assignment]
+    prange = range
     HAVE_NUMBA = False
 
 _registered: set[int] = set()  # ids of the functions given to jitable (numba registers each once)
@@ -52,6 +62,35 @@ def jitable(func: F) -> F:
     _register_jitable(inline="always")(func)
     _registered.add(id(func))
     return func
+
+
+def njit_parallel(func: F) -> F:
+    """As :func:`njit`, with numba's parallel loops: each ``prange`` of ``func`` runs on the threads of
+    :func:`threads` (numba's threading layer). Without numba: ``func`` (``prange`` is then ``range``)."""
+    if _numba is None:
+        return func
+    return _numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)(func)  # type: ignore[return-value]
+
+
+def max_threads() -> int:
+    """The most threads a parallel kernel may use: numba's pool (``NUMBA_NUM_THREADS``, default all cores)."""
+    if _numba is None:
+        return 1
+    return int(_numba.config.NUMBA_NUM_THREADS)
+
+
+@contextmanager
+def threads(n: int) -> Iterator[None]:
+    """Run the parallel kernels called inside on ``n`` threads (numba's per-thread setting, restored after)."""
+    if _numba is None:
+        yield
+        return
+    before = _numba.get_num_threads()
+    _numba.set_num_threads(n)
+    try:
+        yield
+    finally:
+        _numba.set_num_threads(before)
 
 
 def njit_inline(func: F) -> F:

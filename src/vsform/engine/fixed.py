@@ -18,7 +18,7 @@ import numpy as np
 
 from vsform.core import arith
 from vsform.engine import kernels
-from vsform.engine._jit import HAVE_NUMBA
+from vsform.engine._jit import HAVE_NUMBA, max_threads, threads
 from vsform.engine.ensemble import Ensemble
 from vsform.engine.kernels import SIGNALS
 from vsform.engine.numpy_path import NumpyStepper
@@ -47,6 +47,11 @@ class EngineOptions:
         Most RK4 steps per call of the hot loop (bounds the memory of the virtual-centre signals).
     max_output_bytes : int
         Most bytes of output buffered between writes to the sink.
+    threads : int or None
+        Threads of the compiled engine (None: all of numba's, ``NUMBA_NUM_THREADS``, by default every
+        core). An ensemble of at least as many members as threads is split by members, a big formation
+        by robots (:func:`thread_plan`); too little work runs on one thread. The results are bit for bit
+        the same for any number of threads. The numpy backend runs on one thread whatever this says.
     """
 
     step: float = 0.01
@@ -55,6 +60,20 @@ class EngineOptions:
     output_step: float | None = None
     chunk_steps: int = 2048
     max_output_bytes: int = 32 * 2**20
+    threads: int | None = None
+
+    def resolved_threads(self) -> int:
+        """The threads asked for: ``threads``, or all of numba's pool; checked against the pool."""
+        most = max_threads()
+        if self.threads is None:
+            return most
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int | np.integer) or self.threads < 1:
+            raise ScenarioError(f"engine.threads: expected a positive integer or None; got {self.threads!r}")
+        if int(self.threads) > most:
+            raise ScenarioError(
+                f"engine.threads: {self.threads} threads asked for, numba's pool has {most} "
+                "(NUMBA_NUM_THREADS; set it before numba is imported to have more)")
+        return int(self.threads)
 
     def resolved_backend(self) -> str:
         if self.backend == "auto":
@@ -134,6 +153,29 @@ class EngineOutput:
     def member(self, b: int) -> np.ndarray:
         """States (n_out, N, K) of member b."""
         return np.asarray(self.state[:, b])
+
+
+#: Least robots per thread for splitting one formation's robots (below it, the per-pass start of the
+#: threads costs more than it saves), and least robot-steps of work per step (B N) for any split.
+MIN_ROBOTS_PER_PART = 2048
+MIN_WORK = 4096
+
+
+def thread_plan(threads: int, n_members: int, n_robots: int) -> tuple[str, int]:
+    """How the compiled engine uses ``threads``: ('serial', 1), ('members', parts) -- members split into
+    contiguous parts, one per thread -- or ('robots', parts) -- each member's robots split, one region
+    per pass over them. Depends on the sizes only, never on the machine's state; the results do not
+    depend on it at all."""
+    if threads <= 1 or n_members * n_robots < MIN_WORK:
+        return "serial", 1
+    if n_members >= threads:
+        return "members", threads
+    parts = min(threads, n_robots // MIN_ROBOTS_PER_PART)
+    if parts >= 2:
+        return "robots", parts
+    if n_members >= 2:
+        return "members", min(threads, n_members)
+    return "serial", 1
 
 
 def _multiple(value: float, step: float, what: str) -> int:
@@ -266,6 +308,7 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
             stepper = NumpyStepper(ensemble.indptr, ensemble.indices, ensemble.coupling, ensemble.dynamic_gains,
                                    ensemble.mass, ensemble.inertia, ensemble.form_of, dynamic, hold,
                                    ensemble.min_speed)
+        plan, parts = thread_plan(opt.resolved_threads() if backend == "numba" else 1, B, N)
         per_out = max(1, B * N * K * 8)
         outs_per_chunk = max(1, opt.max_output_bytes // per_out)
         boundaries = sorted(set(jump_steps) | {n_total})
@@ -280,10 +323,16 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
             out_base = s0 // every + 1
             buf = np.empty((s1 // every - s0 // every, B, N, K))
             if stepper is None:
-                kernels.rk4_block(n, s0, h, every, out_base, sig, place, varies, ensemble.form_of,
-                                  ensemble.indptr, ensemble.indices, ensemble.coupling, ensemble.dynamic_gains,
-                                  ensemble.mass, ensemble.inertia, dynamic, hold, ensemble.min_speed,
-                                  z, phi, buf, status, status_info)
+                args = (n, s0, h, every, out_base, sig, place, varies, ensemble.form_of,
+                        ensemble.indptr, ensemble.indices, ensemble.coupling, ensemble.dynamic_gains,
+                        ensemble.mass, ensemble.inertia, dynamic, hold, ensemble.min_speed,
+                        z, phi, buf, status, status_info)
+                if plan == "serial":
+                    kernels.rk4_block(*args)
+                else:
+                    kernel = kernels.rk4_block_members if plan == "members" else kernels.rk4_block_robots
+                    with threads(parts):
+                        kernel(parts, *args)
             else:
                 stepper.run(n, s0, h, every, out_base, sig, place, varies, z, phi, buf, status, status_info)
             if status.any():

@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from vsform.core import arith
-from vsform.engine._jit import jitable, njit, njit_inline
+from vsform.engine._jit import jitable, njit, njit_inline, njit_parallel, prange
 from vsform.engine.fastmath import atan2, sincos
 
 TWO_PI = 2.0 * math.pi
@@ -74,23 +74,26 @@ def desired_robot(
     return x_d, y_d, atan2(hy, hx), v, omega, dv, domega
 
 
-@njit
-def errors_stage(
-    sig: np.ndarray, P: np.ndarray, const_place: bool, Z: np.ndarray, dynamic: bool, phi_ref: np.ndarray,
-    phi_out: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, E: np.ndarray, R: np.ndarray,
+@njit_inline
+def errors_block(
+    lo: int, hi: int, sig: np.ndarray, P: np.ndarray, const_place: bool, Z: np.ndarray, dynamic: bool,
+    phi_ref: np.ndarray, phi_out: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, E: np.ndarray, R: np.ndarray,
 ) -> None:
-    """Desired motion (12)-(13), errors (14) and, dynamic, error rates (15)/(33) of all robots.
+    """Desired motion (12)-(13), errors (14) and, dynamic, error rates (15)/(33) of robots lo..hi-1.
+
+    (The loops over robots run on unsigned indices: with a signed start that the compiler cannot prove
+    non-negative, numba wraps every index for negative values, and those selects keep LLVM from
+    vectorising the loop -- 2.3x slower. The same in :func:`held_block` and :func:`law_update_block`.)
 
     phi is continued from ``phi_ref`` (the value at the start of the step): the branch of atan2 nearest
     to it, as :class:`vsform.angle.AngleContinuation` does on its table. With ``const_place`` only
     P[0], P[1] are read (the derivatives of a constant place are zero).
     """
-    n = Z.shape[1]
     vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy = sig[0], sig[1], sig[2], sig[3], sig[4], sig[5], sig[6], sig[7]
     th_vc, w, dw, ddw, c_vc, s_vc, ux, uy = sig[8], sig[9], sig[10], sig[11], sig[12], sig[13], sig[14], sig[15]
     # Four copies of one loop body, so that no loop carries a branch (LLVM vectorises branch-free loops).
     if const_place and not dynamic:
-        for i in range(n):
+        for i in range(np.uint64(lo), np.uint64(hi)):
             x_d, y_d, phi, v_d, w_d, dv_d, dw_d = desired_robot(
                 vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c_vc, s_vc, ux, uy,
                 P[0, i], P[1, i], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False,
@@ -105,7 +108,7 @@ def errors_stage(
             DES[0, i] = v_d
             DES[1, i] = w_d
     elif not dynamic:
-        for i in range(n):
+        for i in range(np.uint64(lo), np.uint64(hi)):
             x_d, y_d, phi, v_d, w_d, dv_d, dw_d = desired_robot(
                 vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c_vc, s_vc, ux, uy,
                 P[0, i], P[1, i], P[2, i], P[3, i], P[4, i], P[5, i], P[6, i], P[7, i], False,
@@ -120,7 +123,7 @@ def errors_stage(
             DES[0, i] = v_d
             DES[1, i] = w_d
     else:
-        for i in range(n):
+        for i in range(np.uint64(lo), np.uint64(hi)):
             if const_place:
                 x_d, y_d, phi, v_d, w_d, dv_d, dw_d = desired_robot(
                     vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c_vc, s_vc, ux, uy,
@@ -147,6 +150,15 @@ def errors_stage(
             DES[3, i] = dw_d
             se, ce = sincos(the)
             R[0, i], R[1, i], R[2, i] = arith.error_rate(xe, ye, ce, se, Z[3, i], Z[4, i], v_d, w_d)
+
+
+@njit
+def errors_stage(
+    sig: np.ndarray, P: np.ndarray, const_place: bool, Z: np.ndarray, dynamic: bool, phi_ref: np.ndarray,
+    phi_out: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, E: np.ndarray, R: np.ndarray,
+) -> None:
+    """:func:`errors_block` of all robots."""
+    errors_block(0, Z.shape[1], sig, P, const_place, Z, dynamic, phi_ref, phi_out, DES, TRIG, E, R)
 
 
 @njit
@@ -203,18 +215,22 @@ def dynamic_law(
         HELD[1, i] = torque
 
 
-@njit
-def held_plant(Z: np.ndarray, HELD: np.ndarray, dynamic: bool, mass: np.ndarray, inertia: np.ndarray,
-               D: np.ndarray) -> None:
-    """The model (10) or (29) with the inputs held from the start of the step (sampled-data law)."""
-    n = D.shape[1]
-    for i in range(n):
-        s, c = sincos(Z[2, i])
+@njit_inline
+def held_block(
+    lo: int, hi: int, stage: int, h: float, Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
+    dynamic: bool, mass: np.ndarray, inertia: np.ndarray, D: np.ndarray,
+) -> None:
+    """Stages 1-3 of a step with the law held (sampled-data): the model (10) or (29) with the inputs of
+    stage 0 and the RK4 update, for robots lo..hi-1."""
+    src = ZS
+    n_k = Z0.shape[0]
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        s, c = sincos(src[2, i])
         if dynamic:
-            v = Z[3, i]
+            v = src[3, i]
             D[0, i] = v * c
             D[1, i] = v * s
-            D[2, i] = Z[4, i]
+            D[2, i] = src[4, i]
             D[3, i] = HELD[0, i] / mass[i]
             D[4, i] = HELD[1, i] / inertia[i]
         else:
@@ -222,16 +238,30 @@ def held_plant(Z: np.ndarray, HELD: np.ndarray, dynamic: bool, mass: np.ndarray,
             D[0, i] = v * c
             D[1, i] = v * s
             D[2, i] = HELD[1, i]
+    if stage == 1:
+        for k in range(n_k):
+            for i in range(np.uint64(lo), np.uint64(hi)):
+                ACC[k, i] = ACC[k, i] + 2.0 * D[k, i]
+                ZS[k, i] = Z0[k, i] + (0.5 * h) * D[k, i]
+    elif stage == 2:
+        for k in range(n_k):
+            for i in range(np.uint64(lo), np.uint64(hi)):
+                ACC[k, i] = ACC[k, i] + 2.0 * D[k, i]
+                ZS[k, i] = Z0[k, i] + h * D[k, i]
+    else:
+        for k in range(n_k):
+            for i in range(np.uint64(lo), np.uint64(hi)):
+                Z0[k, i] = Z0[k, i] + (h / 6.0) * (ACC[k, i] + D[k, i])
 
 
-@njit
-def law_and_update(
-    stage: int, hold: bool, dynamic: bool, h: float,
+@njit_inline
+def law_update_block(
+    lo: int, hi: int, stage: int, hold: bool, dynamic: bool, h: float,
     indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray,
     DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
     Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
 ) -> None:
-    """One pass per robot: coupled sums over its CSR rows of (18)-(20), the law (16) or (36) with the
+    """One pass per robot of lo..hi-1: coupled sums over its CSR rows of (18)-(20), the law (16) or (36) with the
     model (10) or (29), and RK4 stage ``stage``'s update -- fused, so that the sums and derivatives never
     go to memory (the engine is bound by memory traffic, not arithmetic).
 
@@ -239,19 +269,18 @@ def law_and_update(
     of :func:`rk4_block` (and of the numpy path). ``ZS`` holds this stage's state on entry (stages 1-3)
     and the next stage's state on exit; only robot i's own entries are read before they are written.
     """
-    n = E.shape[1]
     half = 0.5 * h
     sixth = h / 6.0
     a = half if stage < 2 else h
     k_state = Z0.shape[0]
-    for i in range(n):
+    for i in range(np.uint64(lo), np.uint64(hi)):
         sx = 0.0
         sy = 0.0
         st = 0.0
         rx = 0.0
         ry = 0.0
         rt = 0.0
-        for k in range(indptr[i], indptr[i + 1]):
+        for k in range(indptr[i], indptr[i + np.uint64(1)]):
             j = indices[k]
             sx += C[0, k] * E[0, j]
             sy += C[1, k] * E[1, j]
@@ -323,13 +352,175 @@ def law_and_update(
 
 
 @njit
-def first_singular(DES: np.ndarray, min_speed: float) -> int:
-    """Index of the first robot whose desired speed is below ``min_speed`` or not finite, else -1."""
-    n = DES.shape[1]
-    for i in range(n):
+def law_and_update(
+    stage: int, hold: bool, dynamic: bool, h: float,
+    indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray,
+    DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
+) -> None:
+    """:func:`law_update_block` of all robots."""
+    law_update_block(0, E.shape[1], stage, hold, dynamic, h, indptr, indices, C, E, R, DES, TRIG, dyn, mass,
+                     inertia, Z0, ZS, ACC, HELD)
+
+
+@njit_inline
+def first_singular(DES: np.ndarray, min_speed: float, lo: int, hi: int) -> int:
+    """Index of the first robot of lo..hi-1 whose desired speed is below ``min_speed`` or not finite, else -1."""
+    for i in range(lo, hi):
         if not DES[0, i] >= min_speed:
             return i
     return -1
+
+
+@njit
+def _errors_part(
+    lo: int, hi: int, sig: np.ndarray, P: np.ndarray, const_place: bool, Z: np.ndarray, dynamic: bool,
+    phi_ref: np.ndarray, phi_out: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, E: np.ndarray, R: np.ndarray,
+    min_speed: float,
+) -> int:
+    """:func:`errors_block` of robots lo..hi-1, then :func:`first_singular` of them. (The passes of
+    :func:`_member_steps` are functions of their own, not inlined: inside numba's parallel regions an
+    inlined loop is not vectorised, a called function keeps its own SIMD code.)"""
+    errors_block(lo, hi, sig, P, const_place, Z, dynamic, phi_ref, phi_out, DES, TRIG, E, R)
+    return first_singular(DES, min_speed, lo, hi)
+
+
+@njit
+def _law_part(
+    lo: int, hi: int, stage: int, hold: bool, dynamic: bool, h: float,
+    indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray,
+    DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray, D: np.ndarray,
+    copy_phase: bool, PH: np.ndarray, PH_new: np.ndarray, write_out: bool, out_row: np.ndarray,
+) -> None:
+    """The law's pass of robots lo..hi-1 (:func:`law_update_block`, or :func:`held_block` for the stages
+    1-3 of a held law), phi taken over and the output row written where due."""
+    if stage == 0 or not hold:
+        law_update_block(lo, hi, stage, hold, dynamic, h, indptr, indices, C, E, R, DES, TRIG, dyn, mass, inertia,
+                         Z0, ZS, ACC, HELD)
+    else:
+        held_block(lo, hi, stage, h, Z0, ZS, ACC, HELD, dynamic, mass, inertia, D)
+    if copy_phase:
+        for i in range(lo, hi):
+            PH[i] = PH_new[i]
+    if write_out:
+        for i in range(lo, hi):
+            for c in range(Z0.shape[0]):
+                out_row[i, c] = Z0[c, i]
+
+
+def _member_steps(
+    n_parts: int, b: int, n_steps: int, step0: int, h: float, every: int, out_base: int,
+    sig: np.ndarray, place: np.ndarray, place_varies: bool, form_of: np.ndarray,
+    indptr: np.ndarray, indices: np.ndarray, coupling: np.ndarray,
+    dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    dynamic: bool, hold: bool, min_speed: float,
+    z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray,
+    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, D: np.ndarray, E: np.ndarray, R: np.ndarray,
+    E2: np.ndarray, R2: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, HELD: np.ndarray, PH: np.ndarray,
+    PH_new: np.ndarray, BAD: np.ndarray,
+) -> None:
+    """``n_steps`` RK4 steps of member b (see :func:`rk4_block`), its robots cut into ``n_parts`` contiguous
+    parts (``prange``: the parts run on threads when this is compiled parallel, :data:`member_steps_parallel`;
+    one part and a plain loop in :data:`member_steps`).
+
+    One pass over the robots per RK4 stage: the coupling sums, the law, the model and the stage's update
+    of robot i (:func:`law_update_block`), then -- robot i's next state is all they need -- the desired
+    motion and errors of the next stage (:func:`errors_block`) into a second error buffer, since the
+    sums of the robots after i still read this stage's errors. The buffers swap between passes; a pass
+    is one parallel region, its end the only synchronisation.
+
+    Each robot's numbers are computed by the same operations in the same order whatever the parts: a
+    pass writes its robots' own entries only, the sums read the errors of the finished pass before, and
+    nothing is summed across robots; so the result is bit for bit the same for any number of parts and
+    threads (and the same as the unfused passes of :func:`errors_stage` then :func:`law_and_update`).
+    The work arrays (K, N) etc. are the caller's."""
+    n = z.shape[1]
+    k_state = z.shape[2]
+    t0 = step0 * h
+    g = form_of[b]
+    C = coupling[b]
+    dyn_b = dyn[b]
+    mass_b = mass[b]
+    inertia_b = inertia[b]
+    for i in range(n):
+        for c in range(k_state):
+            Z0[c, i] = z[b, i, c]
+        PH[i] = phi[b, i]
+    # Errors of stage 0 of the first step.
+    P = place[g, 0]
+    sg = sig[g, 0]
+    for p in prange(n_parts):
+        lo = (p * n) // n_parts
+        hi = ((p + 1) * n) // n_parts
+        BAD[p] = _errors_part(lo, hi, sg, P, not place_varies, Z0, dynamic, PH, PH_new, DES, TRIG, E, R, min_speed)
+    bad = -1
+    for p in range(n_parts):
+        if BAD[p] >= 0:
+            bad = BAD[p]
+            break
+    if bad >= 0:
+        status[b] = 1
+        status_info[b, 0] = t0
+        status_info[b, 1] = bad
+    Ec, Rc, En, Rn = E, R, E2, R2
+    failed = bad >= 0
+    for s in range(n_steps):
+        if failed:
+            break
+        gs = step0 + s + 1
+        write_out = gs % every == 0
+        out_row = out[min(max(0, gs // every - out_base), max(0, out.shape[0] - 1)), b]  # used where write_out
+        for stage in range(4):
+            copy_phase = stage == 3 if not hold else stage == 0
+            # The stage whose errors this pass computes: the next one, where the law is evaluated there.
+            if stage < 3:
+                nxt, s_nxt = stage + 1, s
+            else:
+                nxt, s_nxt = 0, s + 1
+            next_errors = (not hold or nxt == 0) and s_nxt < n_steps
+            ts = 2 * s_nxt + STAGE_HALF_STEPS[nxt]
+            P = place[g, ts if place_varies else 0]
+            sg = sig[g, ts if next_errors else 0]
+            src = ZS if nxt > 0 else Z0
+            for p in prange(n_parts):
+                lo = (p * n) // n_parts
+                hi = ((p + 1) * n) // n_parts
+                _law_part(lo, hi, stage, hold, dynamic, h, indptr, indices, C, Ec, Rc, DES, TRIG, dyn_b, mass_b,
+                          inertia_b, Z0, ZS, ACC, HELD, D, copy_phase, PH, PH_new, stage == 3 and write_out, out_row)
+                if next_errors:
+                    BAD[p] = _errors_part(lo, hi, sg, P, not place_varies, src, dynamic, PH, PH_new, DES, TRIG, En, Rn,
+                                          min_speed)
+            if next_errors:
+                bad = -1
+                for p in range(n_parts):
+                    if BAD[p] >= 0:
+                        bad = BAD[p]
+                        break
+                if bad >= 0:
+                    status[b] = 1
+                    status_info[b, 0] = t0 + (s_nxt + 0.5 * STAGE_HALF_STEPS[nxt]) * h
+                    status_info[b, 1] = bad
+                    failed = True
+                    break
+                Ec, En = En, Ec
+                Rc, Rn = Rn, Rc
+    for i in range(n):
+        for c in range(k_state):
+            z[b, i, c] = Z0[c, i]
+        phi[b, i] = PH[i]
+
+
+#: :func:`_member_steps` compiled serial (``prange`` is ``range``; one part) and parallel (the parts on threads).
+member_steps = njit(_member_steps)
+member_steps_parallel = njit_parallel(_member_steps)
+
+
+@njit_inline
+def _work(k_state: int, n: int, n_parts: int) -> tuple:
+    return (np.empty((k_state, n)), np.empty((k_state, n)), np.empty((k_state, n)), np.empty((k_state, n)),
+            np.empty((3, n)), np.zeros((3, n)), np.empty((3, n)), np.zeros((3, n)), np.empty((4, n)),
+            np.empty((2, n)), np.empty((2, n)), np.empty(n), np.empty(n), np.empty(n_parts, dtype=np.int64))
 
 
 @njit
@@ -341,7 +532,7 @@ def rk4_block(
     dynamic: bool, hold: bool, min_speed: float,
     z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray,
 ) -> None:
-    """Advance every member of an ensemble by ``n_steps`` classical RK4 steps of size ``h``.
+    """Advance every member of an ensemble by ``n_steps`` classical RK4 steps of size ``h``, one thread.
 
     The law is evaluated at every stage (the continuous closed loop; order 4) or, with ``hold``, once
     per step and held over it (a sampled-data controller with period h; RK4 of the plant).
@@ -350,75 +541,54 @@ def rk4_block(
     status_info[b] = (time, robot).
     """
     n_members, n, k_state = z.shape
-    Z0 = np.empty((k_state, n))
-    ZS = np.empty((k_state, n))
-    ACC = np.empty((k_state, n))
-    D = np.empty((k_state, n))
-    E = np.empty((3, n))
-    R = np.zeros((3, n))
-    DES = np.empty((4, n))
-    TRIG = np.empty((2, n))
-    HELD = np.empty((2, n))
-    PH = np.empty(n)
-    PH_new = np.empty(n)
-    half = 0.5 * h
-    sixth = h / 6.0
-    t0 = step0 * h
+    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD = _work(k_state, n, 1)
     for b in range(n_members):
         if status[b] != 0:
             continue
-        g = form_of[b]
-        C = coupling[b]
-        for i in range(n):
-            for c in range(k_state):
-                Z0[c, i] = z[b, i, c]
-            PH[i] = phi[b, i]
-        failed = False
-        for s in range(n_steps):
-            for stage in range(4):
-                ts = 2 * s + STAGE_HALF_STEPS[stage]
-                src = Z0 if stage == 0 else ZS
-                if stage == 0 or not hold:
-                    P = place[g, ts if place_varies else 0]
-                    errors_stage(sig[g, ts], P, not place_varies, src, dynamic, PH, PH_new, DES, TRIG, E, R)
-                    bad = first_singular(DES, min_speed)
-                    if bad >= 0:
-                        status[b] = 1
-                        status_info[b, 0] = t0 + (s + 0.5 * STAGE_HALF_STEPS[stage]) * h
-                        status_info[b, 1] = bad
-                        failed = True
-                        break
-                    law_and_update(stage, hold, dynamic, h, indptr, indices, C, E, R, DES, TRIG, dyn[b],
-                                   mass[b], inertia[b], Z0, ZS, ACC, HELD)
-                    if stage == 3 or hold:
-                        for i in range(n):
-                            PH[i] = PH_new[i]
-                    continue
-                # Held law, stages 1-3: the plant alone, with the inputs of stage 0.
-                held_plant(src, HELD, dynamic, mass[b], inertia[b], D)
-                if stage == 1:
-                    for c in range(k_state):
-                        for i in range(n):
-                            ACC[c, i] = ACC[c, i] + 2.0 * D[c, i]
-                            ZS[c, i] = Z0[c, i] + half * D[c, i]
-                elif stage == 2:
-                    for c in range(k_state):
-                        for i in range(n):
-                            ACC[c, i] = ACC[c, i] + 2.0 * D[c, i]
-                            ZS[c, i] = Z0[c, i] + h * D[c, i]
-                else:
-                    for c in range(k_state):
-                        for i in range(n):
-                            Z0[c, i] = Z0[c, i] + sixth * (ACC[c, i] + D[c, i])
-            if failed:
-                break
-            gs = step0 + s + 1
-            if gs % every == 0:
-                o = gs // every - out_base
-                for i in range(n):
-                    for c in range(k_state):
-                        out[o, b, i, c] = Z0[c, i]
-        for i in range(n):
-            for c in range(k_state):
-                z[b, i, c] = Z0[c, i]
-            phi[b, i] = PH[i]
+        member_steps(1, b, n_steps, step0, h, every, out_base, sig, place, place_varies, form_of, indptr, indices,
+                     coupling, dyn, mass, inertia, dynamic, hold, min_speed, z, phi, out, status, status_info,
+                     Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD)
+
+
+@njit
+def rk4_block_robots(
+    n_parts: int, n_steps: int, step0: int, h: float, every: int, out_base: int,
+    sig: np.ndarray, place: np.ndarray, place_varies: bool, form_of: np.ndarray,
+    indptr: np.ndarray, indices: np.ndarray, coupling: np.ndarray,
+    dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    dynamic: bool, hold: bool, min_speed: float,
+    z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray,
+) -> None:
+    """:func:`rk4_block` with each member's robots split into ``n_parts`` parts run on the threads
+    (big formations; members one after the other). Bit for bit :func:`rk4_block`."""
+    n_members, n, k_state = z.shape
+    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD = _work(k_state, n, n_parts)
+    for b in range(n_members):
+        if status[b] != 0:
+            continue
+        member_steps_parallel(n_parts, b, n_steps, step0, h, every, out_base, sig, place, place_varies, form_of,
+                              indptr, indices, coupling, dyn, mass, inertia, dynamic, hold, min_speed, z, phi, out,
+                              status, status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD)
+
+
+@njit_parallel
+def rk4_block_members(
+    n_parts: int, n_steps: int, step0: int, h: float, every: int, out_base: int,
+    sig: np.ndarray, place: np.ndarray, place_varies: bool, form_of: np.ndarray,
+    indptr: np.ndarray, indices: np.ndarray, coupling: np.ndarray,
+    dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    dynamic: bool, hold: bool, min_speed: float,
+    z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray,
+) -> None:
+    """:func:`rk4_block` with the members split into ``n_parts`` contiguous parts run on the threads
+    (ensembles; each member on one thread, with work arrays of its part's own). Members do not
+    interact, so this is bit for bit :func:`rk4_block`."""
+    n_members, n, k_state = z.shape
+    for p in prange(n_parts):
+        Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD = _work(k_state, n, 1)
+        for b in range((p * n_members) // n_parts, ((p + 1) * n_members) // n_parts):
+            if status[b] != 0:
+                continue
+            member_steps(1, b, n_steps, step0, h, every, out_base, sig, place, place_varies, form_of, indptr,
+                         indices, coupling, dyn, mass, inertia, dynamic, hold, min_speed, z, phi, out, status,
+                         status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD)

@@ -1,0 +1,146 @@
+"""The compiled engine on several threads (issue 15, item 1): bit for bit the one-thread result.
+
+Each robot's numbers are computed by the same operations in the same order whatever the split (the
+passes write their own robots' entries, the coupling sums read a finished pass, nothing is summed across
+robots or members), so any number of parts and threads must give the same bits. Checked on the kernels
+directly with parts 1..7 (more parts than threads too: the split, not the pool, is what could change
+the numbers) and through :func:`run_ensemble` with the thresholds lowered so that small problems split.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import triangle
+
+from vsform.engine import HAVE_NUMBA, EngineOptions, Ensemble, fixed, kernels, large_formation, run_ensemble
+from vsform.engine._jit import max_threads
+from vsform.errors import ScenarioError
+
+needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="threads are the compiled path's (extra [fast])")
+
+
+def _ensemble_of(base: Ensemble, b: int, seed: int) -> Ensemble:
+    """B members of one structure with seeded gains and initial poses."""
+    rng = np.random.default_rng(seed)
+    z0 = np.repeat(base.initial_state, b, axis=0)
+    z0[..., :2] += rng.uniform(-1.0, 1.0, size=z0[..., :2].shape)
+    z0[..., 2] += rng.uniform(-0.3, 0.3, size=z0[..., 2].shape)
+    return replace(base, form_of=np.zeros(b, dtype=np.int64),
+                   coupling=base.coupling * rng.uniform(0.5, 2.0, size=(b, 3, 1)),
+                   dynamic_gains=np.repeat(base.dynamic_gains, b, axis=0) * rng.uniform(0.8, 1.2, size=(b, 3, 1)),
+                   mass=np.repeat(base.mass, b, axis=0), inertia=np.repeat(base.inertia, b, axis=0),
+                   initial_state=z0, systems=None)
+
+
+def _kernel_run(ens: Ensemble, kernel: str, parts: int, hold: bool, n_steps: int = 30, every: int = 4):
+    """States after n_steps of the given kernel, the decimated output, phi, status and its (time, robot)."""
+    from vsform.engine.fixed import initial_phase, place_signals, vc_signals
+
+    h = 0.01
+    t = np.arange(2 * n_steps + 1) * (0.5 * h)
+    sig = np.ascontiguousarray(vc_signals(ens, t))
+    place, varies = place_signals(ens, t)
+    B, N, K = ens.initial_state.shape
+    z = ens.initial_state.copy()
+    phi = initial_phase(ens)
+    out = np.full((n_steps // every, B, N, K), np.nan)
+    status, info = np.zeros(B, dtype=np.int64), np.zeros((B, 2))
+    args = (n_steps, 0, h, every, 1, sig, place, varies, ens.form_of, ens.indptr, ens.indices, ens.coupling,
+            ens.dynamic_gains, ens.mass, ens.inertia, ens.law == "dynamic", hold, ens.min_speed,
+            z, phi, out, status, info)
+    if kernel == "serial":
+        kernels.rk4_block(*args)
+    else:
+        getattr(kernels, f"rk4_block_{kernel}")(parts, *args)
+    return z, out, phi, status, info
+
+
+def _same(a: tuple, b: tuple) -> None:
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+@needs_numba
+@pytest.mark.parametrize("law", ["kinematic", "dynamic"])
+@pytest.mark.parametrize("hold", [False, True])
+@pytest.mark.parametrize("topology", ["ring", "random_geometric"])
+def test_robots_split_is_bit_for_bit_serial(law, hold, topology):
+    ens = large_formation(257, topology, law=law, duration=1.0, output_step=1.0)
+    ens = _ensemble_of(ens, 2, 3)
+    want = _kernel_run(ens, "serial", 1, hold)
+    assert np.isfinite(want[0]).all() and not want[3].any()
+    for parts in (1, 2, 3, 7):
+        _same(_kernel_run(ens, "robots", parts, hold), want)
+
+
+@needs_numba
+@pytest.mark.parametrize("law", ["kinematic", "dynamic"])
+@pytest.mark.parametrize("hold", [False, True])
+def test_members_split_is_bit_for_bit_serial(law, hold):
+    ens = _ensemble_of(Ensemble.from_scenarios([triangle(law)]), 11, 5)
+    want = _kernel_run(ens, "serial", 1, hold)
+    for parts in (1, 2, 3, 7, 11):
+        _same(_kernel_run(ens, "members", parts, hold), want)
+
+
+@needs_numba
+def test_members_stay_apart_on_any_split():
+    """A non-finite pose in member 3 spreads through member 3's graph only, on every split."""
+    ens = _ensemble_of(large_formation(64, "ring", duration=1.0, output_step=1.0), 5, 1)
+    z0 = ens.initial_state.copy()
+    z0[2, 5, 0] = np.nan
+    ens = replace(ens, initial_state=z0)
+    want = _kernel_run(ens, "serial", 1, False)
+    assert np.isnan(want[0][2]).any() and np.isfinite(np.delete(want[0], 2, axis=0)).all()
+    for kernel, parts in (("members", 2), ("members", 3), ("robots", 2), ("robots", 5)):
+        _same(_kernel_run(ens, kernel, parts, False), want)
+
+
+@needs_numba
+def test_singular_desired_speed_is_found_at_the_same_robot_on_any_split():
+    ens = large_formation(300, "ring", duration=1.0, output_step=1.0)
+    ens = replace(ens, min_speed=5.0)  # v_d of some robots is below 5 m/s (the VC runs at 5 m/s and turns)
+    want = _kernel_run(ens, "serial", 1, False)
+    assert want[3][0] == 1 and want[4][0, 1] > 0  # stopped, at a robot other than the first
+    for parts in (2, 3, 7):
+        _same(_kernel_run(ens, "robots", parts, False), want)
+
+
+@needs_numba
+@pytest.mark.parametrize("law", ["kinematic", "dynamic"])
+def test_run_ensemble_is_bit_for_bit_the_same_for_any_thread_count(law, monkeypatch):
+    big = large_formation(600, "random_geometric", law=law, duration=0.4, output_step=0.1)
+    tri = _ensemble_of(Ensemble.from_scenarios([triangle(law)]), 9, 2)
+    tri = replace(tri, duration=0.4, output_step=0.1)
+    for ens in (big, tri):
+        want = run_ensemble(ens, EngineOptions(threads=1)).state
+        monkeypatch.setattr(fixed, "MIN_WORK", 1)
+        monkeypatch.setattr(fixed, "MIN_ROBOTS_PER_PART", 16)
+        for threads in range(1, max_threads() + 1):
+            plan = fixed.thread_plan(threads, ens.n_members, ens.n_robots)
+            assert plan[0] == ("serial" if threads == 1 else ("members" if ens.n_members >= threads else "robots"))
+            np.testing.assert_array_equal(run_ensemble(ens, EngineOptions(threads=threads)).state, want)
+        monkeypatch.undo()
+
+
+def test_thread_plan():
+    assert fixed.thread_plan(1, 10_000, 3) == ("serial", 1)
+    assert fixed.thread_plan(8, 10, 3) == ("serial", 1)  # too little work
+    assert fixed.thread_plan(8, 10_000, 3) == ("members", 8)
+    assert fixed.thread_plan(8, 1, 100_000) == ("robots", 8)
+    assert fixed.thread_plan(8, 1, 5000) == ("robots", 2)  # at least MIN_ROBOTS_PER_PART each
+    assert fixed.thread_plan(8, 4, 3000) == ("members", 4)
+    assert fixed.thread_plan(2, 1, 3000) == ("serial", 1)
+
+
+def test_threads_are_checked():
+    assert EngineOptions().resolved_threads() == max_threads()
+    assert EngineOptions(threads=1).resolved_threads() == 1
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ScenarioError, match=r"engine\.threads"):
+            EngineOptions(threads=bad).resolved_threads()  # type: ignore[arg-type]
+    with pytest.raises(ScenarioError, match="NUMBA_NUM_THREADS"):
+        EngineOptions(threads=max_threads() + 1).resolved_threads()

@@ -42,6 +42,8 @@ from vsform.views.report import (
     report_figure,
     structure_outline,
     sweep_columns,
+    sweep_figure,
+    sweep_layout,
     virtual_centre,
     write_report,
     write_sweep_report,
@@ -322,7 +324,7 @@ def test_sweep_report_from_rows_and_csv(tmp_path: Path) -> None:
     text = out.read_text()
     assert "plotly.js v" in text and "<table id='metrics'>" in text
     assert text.count("<tr>") == len(rows) + 1
-    assert "law=tracking-only" in text  # one line per value of the other parameter
+    assert "<b>delay</b> along x; <b>law</b> colours" in text  # the other parameter: one colour per value
     assert text == build_sweep_report(rows, title="metrics")
     with pytest.raises(ScenarioError, match="no such table"):
         read_rows(tmp_path / "missing.csv")
@@ -354,6 +356,77 @@ def test_sweep_report_of_the_shipped_study_knows_its_columns(tmp_path: Path, nam
     guessed = _roles(write_sweep_report(tmp_path / "table.csv", tmp_path / "guessed.html"))
     assert guessed == (params, mets)
     assert sweep_columns(read_rows(table)) == (params, mets)
+
+
+def _figure_of(page: Path) -> dict:
+    """The plotly figure (data, layout) embedded in a report page."""
+    text = page.read_text()
+    start = text.index("Plotly.newPlot(")
+    dec = json.JSONDecoder()
+    k = text.index("[", start)
+    data, end = dec.raw_decode(text, k)
+    layout, _ = dec.raw_decode(text, text.index("{", end))
+    return {"data": data, "layout": layout}
+
+
+@pytest.mark.parametrize("name", ["triangle", "octagon"])
+def test_sweep_report_of_the_shipped_study_is_readable(tmp_path: Path, name: str) -> None:
+    """Issue 12: the robot displaced is a category (columns of panels, not an axis with lines between 1
+    and 3), one colour per law and one line style per loss rate along the delay, a legend of a few
+    entries (not one per combination), every metric a row of panels, and a table that scrolls."""
+    table = STUDY / f"results-{name}" / "table.csv"
+    page = write_sweep_report(table, tmp_path / "sweep.html")
+    text = page.read_text()
+    rows = read_rows(table)
+    robot = "perturbations[1].robot"
+    lay = sweep_layout(rows, ["case", robot, "network.delay", "network.loss"])
+    assert (lay.x, lay.colour, lay.facet, lay.dash, lay.averaged) == ("network.delay", "case", robot,
+                                                                     "network.loss", ())
+    assert robot in lay.categorical and "network.delay" not in lay.categorical
+    fig = _figure_of(page)
+    legend = [tr["name"] for tr in fig["data"] if tr.get("showlegend")]
+    assert legend == ["coupled", "tracking_only", "leader_follower", "leader_follower_predict", "0", "0.3", "0.6"]
+    xaxes = [k for k in fig["layout"] if k.startswith("xaxis")]
+    _, mets = _roles(page)
+    assert len(xaxes) == 2 * len(mets)  # a row per metric, a column per robot displaced
+    titles = [a["text"] for a in fig["layout"]["annotations"]]
+    assert f"{robot} = 1" in titles and f"{robot} = {3 if name == 'triangle' else 5}" in titles
+    for tr in fig["data"]:  # the x values are the delays, never the robot's number
+        assert all(x is None or x in (0, 0.1, 0.2, 0.4) for x in tr["x"])
+    log_axes = [k for k, v in fig["layout"].items() if k.startswith("yaxis") and v.get("type") == "log"]
+    assert log_axes  # I spans decades
+    never = any(r["recovery_time"] == float("inf") for r in rows)
+    assert never == (name == "triangle")  # the triangle's follower never recovers under the coupled laws
+    assert ("▲" in text and "∞" in text) == never  # runs that never recover are shown, not dropped
+    assert "<title>vsform sweep: sweep robustness-" in text  # the sweep's name, not the file's
+    assert "<div class='tablewrap'><table id='metrics'><thead>" in text
+    css = re.search(r"<style>(.*?)</style>", text, re.S).group(1)
+    assert re.search(r"\.tablewrap\s*\{[^}]*overflow:\s*auto", css)
+    assert re.search(r"\.tablewrap th\s*\{[^}]*position:\s*sticky", css)
+
+
+def test_sweep_layout_rules() -> None:
+    """Text, booleans, two values or a thing's name (robot) are categories; the amount with the most
+    values is the x axis; a categorical x is drawn as categories."""
+    rows = [{"law": law, "gain": g, "leader": ld, "flag": fl, "m": 1.0}
+            for law in ("a", "b") for g in (1.0, 2.0, 4.0) for ld in (1, 2, 3) for fl in (True, False)]
+    lay = sweep_layout(rows, ["law", "gain", "leader", "flag"])
+    assert lay.x == "gain" and lay.categorical == {"law", "leader", "flag"}
+    assert lay.colour == "leader" and lay.facet == "law" and lay.dash == "flag"
+    only_categories = [{"robot": r, "m": float(r)} for r in (1, 3, 5, 7)]
+    lay = sweep_layout(only_categories, ["robot"])
+    assert lay.x == "robot" and lay.colour is None
+    fig = sweep_figure(only_categories, ["robot"], ["m"])
+    assert fig is not None and fig["layout"]["xaxis"]["type"] == "category"
+    assert fig["data"][0]["x"] == ["1", "3", "5", "7"]
+    # a second amount: the colours while it has a few values; averaged over, and said so, beyond
+    many = [{"a": float(a), "b": float(b), "m": a + b} for a in range(5) for b in range(12)]
+    lay = sweep_layout(many, ["a", "b"])
+    assert lay.x == "b" and lay.colour == "a" and lay.dash is None
+    many = [{"a": float(a), "b": float(b), "m": a + b} for a in range(9) for b in range(12)]
+    lay = sweep_layout(many, ["a", "b"])
+    assert lay.x == "b" and lay.averaged == ("a",)
+    assert "averaged over <b>a</b>" in build_sweep_report(many, parameters=["a", "b"], metrics=["m"])
 
 
 def test_sweep_report_of_a_random_sample_sweep(tmp_path: Path) -> None:
@@ -538,8 +611,8 @@ def test_report_in_a_browser(browser, tmp_path: Path, short_paper: tuple[Result,
     assert img.std() > 15  # not a blank page
     small = img[::4, ::4].reshape(-1, 3)
     assert len({tuple(c) for c in small.tolist()}) > 50
-    # the robots' colours (robot 1 blue, robot 2 red) are on screen: the plots were drawn
-    for rgb in ((0x1F, 0x77, 0xB4), (0xD6, 0x27, 0x28)):
+    # the robots' colours (r1 blue, r2 orange: vsform.views.style) are on screen: the plots were drawn
+    for rgb in ((0x1F, 0x77, 0xB4), (0xFF, 0x7F, 0x0E)):
         near = np.all(np.abs(img - np.array(rgb)) < 30, axis=-1)
         assert near.sum() > 50
 
@@ -564,7 +637,7 @@ def test_sweep_report_in_a_browser(browser, tmp_path: Path) -> None:
     try:
         view.page.wait_for_selector(".js-plotly-plot .scatterlayer .trace", timeout=30_000)
         n_traces = view.page.evaluate("() => document.querySelector('.js-plotly-plot').data.length")
-        assert n_traces == 2 * 2 * 2  # 2 groups x 2 metrics x (markers, mean line)
+        assert n_traces == 2 * 2 + 2  # 2 laws x 2 metrics, and a legend entry per law
         rows = view.page.locator("table#metrics tr").count()
         assert rows == len(_sweep_rows()) + 1
         assert view.errors == [] and view.external() == []

@@ -1,6 +1,7 @@
 """The report's plotly figures, as plain dicts: a run's (:func:`report_figure`: the animated formation,
 an overview of the paths, I(t) of Eq. (43) and the errors of Eq. (14) with time cursors) and a sweep's
-(:func:`sweep_figure`: one panel per metric), and the numbers they are drawn from: decimated time series
+(:func:`sweep_figure`: small multiples, metrics by rows, parameters as axis, colours, columns and line
+styles, :func:`sweep_layout`), and the numbers they are drawn from: decimated time series
 (:func:`decimate`), the virtual centre (:func:`virtual_centre`), the communication graph
 (:func:`graph_edges`). Frames and the structure's outline come from :mod:`vsform.views.frames`.
 
@@ -15,10 +16,12 @@ plotly is an optional dependency (``pip install 'vsform[viewer]'``).
 from __future__ import annotations
 
 import html
+import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -27,13 +30,17 @@ from vsform.config.load import scenario_from_dict
 from vsform.errors import VsformError
 from vsform.result import Result, formation_index, tracking_error_norm
 from vsform.views.frames import frame_indices, structure_outline
-from vsform.views.table import is_number
-
-_ROBOT_COLORS = (
-    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
-    "#7f7f7f", "#393b79", "#ad494a", "#637939", "#e6550d", "#7b4173", "#3182bd", "#31a354", "#756bb1",
-    "#636363", "#d6616b",
+from vsform.views.style import (
+    CURSOR_COLOR,
+    INDEX_COLOR,
+    LINK_COLOR,
+    PLOTLY_DASH,
+    STRUCTURE_COLOR,
+    robot_colors,
+    robot_names,
+    series_style,
 )
+from vsform.views.table import is_number
 
 # Trace uids the page's script and the browser tests look up.
 UID_ROBOTS = "robots"
@@ -152,8 +159,10 @@ def _list(a: np.ndarray, decimals: int) -> list[float | None]:
     return [float(x) if math.isfinite(x) else None for x in r.ravel()]
 
 
-def _color(i: int) -> str:
-    return _ROBOT_COLORS[i % len(_ROBOT_COLORS)]
+def _rgba(color: str, alpha: float) -> str:
+    """A hex colour with an opacity, as CSS rgba()."""
+    r, g, b = (int(color[k : k + 2], 16) for k in (1, 3, 5))
+    return f"rgba({r},{g},{b},{alpha:g})"
 
 
 def _heading_angle(theta: np.ndarray) -> np.ndarray:
@@ -238,7 +247,7 @@ def report_figure(
     sc = _scene(result, limits, index)
     n = result.n_robots
     t = result.t
-    names = list(result.names)
+    names = robot_names(result)
     pos = result.pose[..., :2]
     des = result.desired[..., :2]
     all_xy = np.concatenate([pos.reshape(-1, 2), des.reshape(-1, 2)])
@@ -249,7 +258,7 @@ def report_figure(
     extent = float(max(hi - lo)) or 1.0
     dx = _decimals(extent)
     dt = _decimals(max(abs(float(t[-1])), 1e-9) if t.size else 1.0, 7)
-    colors = [_color(i) for i in range(n)]
+    colors = robot_colors(n)
     show_names = n <= 12
 
     # Follow window: centred on the desired places' centroid; wide enough for the places at all times
@@ -266,8 +275,9 @@ def report_figure(
         rows=4, cols=2, column_widths=[0.56, 0.44], horizontal_spacing=0.07, vertical_spacing=0.06,
         specs=[[{"rowspan": 4}, {}], [None, {}], [None, {}], [None, {}]],
         subplot_titles=("formation (view follows it)", "overview: whole paths",
-                        "formation index I(t), Eq. (43)  [m²]", "position error ‖(xe, ye)‖ per robot  [m]",
-                        "heading error θe per robot  [rad]"),
+                        "formation index <i>I</i>(<i>t</i>), Eq. (43)  [m²]",
+                        "position error ‖(<i>x</i><sub>e</sub>, <i>y</i><sub>e</sub>)‖ per robot  [m]",
+                        "heading error <i>θ</i><sub>e</sub> per robot  [rad]"),
     )
     k0 = int(fk[0]) if fk.size else 0
 
@@ -294,7 +304,7 @@ def report_figure(
 
     lx, ly = _segments(pos[k0], coupled_edges, dx)
     add({"type": "scatter", "uid": UID_LINKS, "name": "links (coupled)", "x": lx, "y": ly, "mode": "lines",
-         "line": {"color": "#555", "width": 1.5}, "hoverinfo": "text",
+         "line": {"color": LINK_COLOR, "width": 1.5}, "hoverinfo": "text",
          "text": edge_text(coupled_edges, sc.gains[sc.coupled] if sc.edges.size else sc.gains)}, 1, 1, True)
     ux, uy = _segments(pos[k0], loose_edges, dx)
     add({"type": "scatter", "uid": UID_UNCOUPLED, "name": "links (no coupling)", "x": ux, "y": uy, "mode": "lines",
@@ -307,8 +317,8 @@ def report_figure(
 
     ox, oy = outline_xy(k0)
     add({"type": "scatter", "uid": UID_STRUCTURE, "name": "virtual structure", "x": ox, "y": oy, "mode": "lines",
-         "line": {"color": "rgba(80,80,200,0.55)", "width": 1.5}, "fill": "toself",
-         "fillcolor": "rgba(120,120,230,0.08)", "hoverinfo": "skip"}, 1, 1, True)
+         "line": {"color": _rgba(STRUCTURE_COLOR, 0.6), "width": 1.5, "dash": "dash"}, "fill": "toself",
+         "fillcolor": _rgba(STRUCTURE_COLOR, 0.08), "hoverinfo": "skip"}, 1, 1, True)
     add({"type": "scatter", "uid": UID_DESIRED, "name": "desired places", "x": _list(des[k0, :, 0], dx),
          "y": _list(des[k0, :, 1], dx), "mode": "markers",
          "marker": {"symbol": "circle-open", "size": 12, "color": colors, "line": {"width": 2}},
@@ -316,7 +326,7 @@ def report_figure(
     if sc.centre is not None:
         add({"type": "scatter", "uid": UID_CENTRE, "name": "virtual centre", "x": _list(sc.centre[k0:k0 + 1, 0], dx),
              "y": _list(sc.centre[k0:k0 + 1, 1], dx), "mode": "markers",
-             "marker": {"symbol": "x-thin", "size": 11, "line": {"width": 2, "color": "#333"}},
+             "marker": {"symbol": "x-thin", "size": 11, "line": {"width": 2, "color": STRUCTURE_COLOR}},
              "hoverinfo": "name"}, 1, 1, True)
     add({"type": "scatter", "uid": UID_ROBOTS, "name": "robots", "x": _list(pos[k0, :, 0], dx),
          "y": _list(pos[k0, :, 1], dx), "mode": "markers+text" if show_names else "markers",
@@ -335,7 +345,7 @@ def report_figure(
         path_idx = np.union1d(decimate(sc.centre[:, 0], path_points), decimate(sc.centre[:, 1], path_points))
         fig.add_trace({"type": "scatter", "name": "virtual centre path", "showlegend": False,
                        "x": _list(sc.centre[path_idx, 0], dx), "y": _list(sc.centre[path_idx, 1], dx),
-                       "mode": "lines", "line": {"color": "#333", "width": 1, "dash": "dash"},
+                       "mode": "lines", "line": {"color": STRUCTURE_COLOR, "width": 1, "dash": "dash"},
                        "hoverinfo": "skip"}, row=1, col=2)
     add({"type": "scatter", "uid": UID_OVERVIEW_ROBOTS, "name": "robots (overview)", "showlegend": False,
          "x": _list(pos[k0, :, 0], dx), "y": _list(pos[k0, :, 1], dx), "mode": "markers",
@@ -346,7 +356,7 @@ def report_figure(
     i_idx = decimate(sc.index, per_trace)
     fig.add_trace({"type": "scatter", "name": "I(t)", "showlegend": False, "x": _list(t[i_idx], dt),
                    "y": _list(sc.index[i_idx], _decimals(float(np.nanmax(np.abs(sc.index), initial=1.0)), 7)),
-                   "mode": "lines", "line": {"color": "#222", "width": 1.5},
+                   "mode": "lines", "line": {"color": INDEX_COLOR, "width": 1.5},
                    "hovertemplate": "t=%{x} s<br>I=%{y}<extra></extra>"}, row=2, col=2)
     e_scale = _decimals(float(np.nanmax(sc.error_norm, initial=1.0)), 7)
     th_err = result.error[..., 2]
@@ -372,7 +382,7 @@ def report_figure(
     for row in (2, 3, 4):
         add({"type": "scatter", "uid": f"{UID_CURSOR}-{row}", "name": "time cursor", "showlegend": False,
              "x": [float(t[k0]), float(t[k0])], "y": ranges[row], "mode": "lines",
-             "line": {"color": "#e4572e", "width": 2}, "hoverinfo": "skip"}, row, 2, True)
+             "line": {"color": CURSOR_COLOR, "width": 2}, "hoverinfo": "skip"}, row, 2, True)
 
     fig.update_layout(template="plotly_white")
     fig_dict = fig.to_plotly_json()
@@ -382,8 +392,8 @@ def report_figure(
 
     # Axes: equal scale on both planes; fixed ranges so that nothing rescales while playing.
     c0 = centroid[0] if fk.size else np.zeros(2)
-    layout["xaxis"].update({"title": {"text": "x [m]"}, "range": _list(c0[0] + np.array([-half, half]), dx)})
-    layout["yaxis"].update({"title": {"text": "y [m]"}, "range": _list(c0[1] + np.array([-half, half]), dx),
+    layout["xaxis"].update({"title": {"text": "<i>x</i> [m]"}, "range": _list(c0[0] + np.array([-half, half]), dx)})
+    layout["yaxis"].update({"title": {"text": "<i>y</i> [m]"}, "range": _list(c0[1] + np.array([-half, half]), dx),
                             "scaleanchor": "x", "scaleratio": 1})
     layout["xaxis2"].update({"range": _range(lo[0], hi[0])})
     layout["yaxis2"].update({"range": _range(lo[1], hi[1]), "scaleanchor": "x2", "scaleratio": 1})
@@ -391,7 +401,7 @@ def report_figure(
     for row, ax in ((2, "3"), (3, "4"), (4, "5")):
         layout[f"xaxis{ax}"].update({"range": t_range, **({"matches": "x5"} if ax != "5" else {})})
         layout[f"yaxis{ax}"].update({"range": ranges[row]})
-    layout["xaxis5"]["title"] = {"text": "t [s]"}
+    layout["xaxis5"]["title"] = {"text": "<i>t</i> [s]"}
     shapes = []
     for tp in sc.jumps:
         for ax in ("3", "4", "5"):
@@ -464,22 +474,146 @@ def report_figure(
 
 
 def format_value(value: Any) -> str:
-    """A cell as text: yes/no, floats to 6 significant digits, lists joined by commas."""
+    """A cell as text: yes/no, floats to 6 significant digits (infinities as ∞), lists joined by commas."""
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):
+        if math.isinf(value):
+            return "∞" if value > 0 else "−∞"
         return f"{value:.6g}"
     if isinstance(value, list | tuple):
         return ", ".join(format_value(v) for v in value)
     return str(value)
 
 
+METRIC_MEANINGS = {
+    "I_pre": ("m²", "the formation index I (43) in formation: its mean over the baseline window before the "
+                    "perturbation"),
+    "I_peak": ("m²", "the peak of I after the perturbation"),
+    "t_peak": ("s", "when that peak comes, after the perturbation"),
+    "I_integral": ("m² s", "the integral of I from the perturbation to the end"),
+    "recovery_time": ("s", "from the perturbation until I − I_pre stays below the recovery fraction of its "
+                           "peak (∞: not by the end)"),
+    "I_final": ("m²", "I at the end of the run"),
+    "e_peak": ("m", "the largest position error ‖(xe, ye)‖ (14) of any robot after the perturbation"),
+    "e_final": ("m", "the largest position error at the end"),
+    "net_loss_rate": ("", "the share of messages lost"),
+    "net_coupling_in_use": ("", "the share of coupling terms in use (fresh enough messages)"),
+    "net_mean_age": ("s", "the mean age of the messages in use"),
+    "net_fallback": ("", "leader–follower: the share of follower steps on the fallback"),
+}
+"""Unit and meaning of each metric of a vsform sweep (:data:`vsform.views.table.METRICS`)."""
+
+
+def metric_title(metric: str) -> str:
+    """A metric's axis title: its column name and unit."""
+    unit = METRIC_MEANINGS.get(metric, ("", ""))[0]
+    return f"{metric} [{unit}]" if unit else metric
+
+
+CATEGORICAL_NAMES = frozenset({"robot", "robots", "leader", "case", "law", "type", "topology", "policy",
+                               "integrator", "engine", "kind", "mode", "name", "method", "plant"})
+"""A numeric parameter whose last key is one of these (``perturbations[1].robot``) names things, not
+amounts: it is drawn as categories."""
+
+_MAX_COLOURS = 8
+_MAX_FACETS = 4
+_MAX_DASHES = 4
+
+
+@dataclass(frozen=True)
+class SweepLayout:
+    """How a sweep's parameters are drawn (:func:`sweep_layout`).
+
+    Attributes
+    ----------
+    x : the parameter along the x axis (None: the runs in order)
+    colour : one colour (and legend entry) per value
+    facet : one column of panels per value
+    dash : one line style (a key in the legend) per value
+    averaged : parameters with too many values for a role: the points are means over them
+    categorical : the parameters drawn as categories (text, a few values, or named as things)
+    values : each parameter's distinct values, in order (numbers ascending)
+    """
+
+    x: str | None
+    colour: str | None
+    facet: str | None
+    dash: str | None
+    averaged: tuple[str, ...]
+    categorical: frozenset[str]
+    values: dict[str, list[Any]]
+
+
+def _key(v: Any) -> str:
+    return json.dumps(v, sort_keys=True, default=str)
+
+
+def _last_key(name: str) -> str:
+    return re.split(r"[.\]\[]+", name.strip(".[]"))[-1].lower() if name else ""
+
+
+def sweep_layout(rows: Sequence[Mapping[str, Any]], parameters: Sequence[str]) -> SweepLayout:
+    """Roles of a sweep's parameters in its figure.
+
+    A parameter is categorical when it holds text or booleans, has at most two values, or is named as a
+    thing (:data:`CATEGORICAL_NAMES`); else it is an amount. The x axis is the amount with the most values
+    (at least three), else the categorical parameter with the most; of the others, the categorical one
+    with the most values (up to eight) gets the colours, then one with up to four values the columns of
+    panels, then one with up to four values the line styles; the rest are averaged over.
+    """
+    values: dict[str, list[Any]] = {}
+    categorical: set[str] = set()
+    for p in parameters:
+        seen: dict[str, Any] = {}
+        for r in rows:
+            v = r.get(p)
+            if v is not None:
+                seen.setdefault(_key(v), v)
+        vals = list(seen.values())
+        numeric = bool(vals) and all(is_number(v) for v in vals)
+        if numeric:
+            vals = sorted(vals)
+        values[p] = vals
+        if not numeric or len(vals) <= 2 or _last_key(p) in CATEGORICAL_NAMES:
+            categorical.add(p)
+    used = [p for p in parameters if len(values[p]) > 1]  # a parameter with one value plays no role
+    amounts = [p for p in used if p not in categorical and len(values[p]) >= 3]
+    x = max(amounts, key=lambda p: len(values[p]), default=None)
+    if x is None:
+        x = max((p for p in used if p in categorical), key=lambda p: len(values[p]), default=None)
+    rest = [p for p in used if p != x]
+
+    def take(pool: list[str], limit: int, prefer_categorical: bool) -> str | None:
+        fits = [p for p in pool if len(values[p]) <= limit]
+        if prefer_categorical and any(p in categorical for p in fits):
+            fits = [p for p in fits if p in categorical]
+            return max(fits, key=lambda p: len(values[p]))
+        return min(fits, key=lambda p: len(values[p]), default=None)
+
+    colour = take(rest, _MAX_COLOURS, True)
+    rest = [p for p in rest if p != colour]
+    facet = take([p for p in rest if p in categorical], _MAX_FACETS, True)
+    rest = [p for p in rest if p != facet]
+    dash = take(rest, _MAX_DASHES, False)
+    rest = [p for p in rest if p != dash]
+    return SweepLayout(x=x, colour=colour, facet=facet, dash=dash, averaged=tuple(rest),
+                       categorical=frozenset(categorical), values=values)
+
+
+def _finite(v: Any) -> TypeGuard[float]:
+    return is_number(v) and math.isfinite(float(v))
+
+
 def sweep_figure(
     rows: Sequence[Mapping[str, Any]], parameters: Sequence[str], metrics: Sequence[str]
 ) -> dict[str, Any] | None:
-    """One panel per metric against the first numeric parameter (else the first parameter); markers for
-    every run, a line through the mean per value; one colour per combination of the other parameters
-    (legend shared across panels)."""
+    """A sweep's small multiples: one row of panels per metric and one column per value of the facet
+    parameter; in each, the metric against the x parameter (categories for a categorical one), one
+    colour per value of the colour parameter and one line style per value of the dash parameter
+    (:func:`sweep_layout`). A point is the mean of its runs (repeats, averaged parameters), its bar their
+    range; a mean that is infinite (a run that never recovered) is drawn as an open triangle at the top of
+    the panel. The legend names the colours and the line styles, a dozen entries at most."""
     try:
         from plotly.subplots import make_subplots  # optional extra [viewer]: only the HTML report needs plotly
     except ImportError:
@@ -487,49 +621,127 @@ def sweep_figure(
 
     if not metrics or not rows:
         return None
-    cols = 2 if len(metrics) > 1 else 1
-    nrows = math.ceil(len(metrics) / cols)
-    fig = make_subplots(rows=nrows, cols=cols, subplot_titles=list(metrics), vertical_spacing=min(0.12, 0.5 / nrows))
-    numeric = [p for p in parameters if all(is_number(r.get(p)) or r.get(p) is None for r in rows)]
-    xname = numeric[0] if numeric else (parameters[0] if parameters else None)
-    others = [p for p in parameters if p != xname]
+    lay = sweep_layout(rows, parameters)
+    facets: list[Any] = lay.values[lay.facet] if lay.facet else [None]
+    nrows, ncols = len(metrics), len(facets)
+    per_row = 1
+    if ncols == 1 and nrows > 1:  # no facets: two metrics a row
+        per_row = 2
+        ncols, nrows = 2, math.ceil(len(metrics) / 2)
+    titles = []
+    for mi in range(nrows * ncols):
+        if per_row == 2:
+            titles.append(metrics[mi] if mi < len(metrics) else "")
+        else:
+            titles.append(f"{lay.facet} = {format_value(facets[mi % ncols])}" if lay.facet and mi < ncols else "")
+    panel_h = 230 if per_row == 1 else 300
+    gap = 46 if per_row == 1 else 90  # [px] between rows of panels (room for titles)
+    height = max(360, panel_h * nrows + gap * (nrows - 1) + 130)
+    fig = make_subplots(rows=nrows, cols=ncols, subplot_titles=titles, shared_xaxes=per_row == 1,
+                        horizontal_spacing=0.07 if ncols > 1 else 0.0,
+                        vertical_spacing=min(gap / height, 0.9 / max(nrows - 1, 1)) if nrows > 1 else 0.0)
+    colours = lay.values[lay.colour] if lay.colour else [None]
+    dashes = lay.values[lay.dash] if lay.dash else [None]
+    dash_names = list(PLOTLY_DASH.values())
+    x_cat = lay.x in lay.categorical if lay.x else False
+    xs_all = lay.values[lay.x] if lay.x else []
 
-    def key(r: Mapping[str, Any]) -> str:
-        return ", ".join(f"{p}={format_value(r.get(p))}" for p in others) if others else "all runs"
+    def x_of(r: Mapping[str, Any]) -> Any:
+        v = r.get(lay.x) if lay.x else None
+        return format_value(v) if x_cat and v is not None else v
 
-    groups: dict[str, list[Mapping[str, Any]]] = {}
-    for r in rows:
-        groups.setdefault(key(r), []).append(r)
-    for gi, (gname, grows) in enumerate(groups.items()):
-        color = _color(gi)
-        for mi, metric in enumerate(metrics):
-            row, col = mi // cols + 1, mi % cols + 1
-            pts: list[tuple[Any, float]] = []
-            for k, r in enumerate(grows):
-                x, y = (r.get(xname) if xname else k), r.get(metric)
-                if x is not None and isinstance(y, int | float) and is_number(y) and math.isfinite(y):
-                    pts.append((x, float(y)))
-            if not pts:
-                continue
-            xs = [p[0] for p in pts]
-            ys = [p[1] for p in pts]
-            fig.add_trace({"type": "scatter", "mode": "markers", "x": xs, "y": ys, "name": gname,
-                           "legendgroup": gname, "showlegend": False, "marker": {"color": color, "size": 7,
-                                                                                 "opacity": 0.6}},
-                          row=row, col=col)
-            means: dict[Any, list[float]] = {}
-            for x, y in pts:
-                means.setdefault(x, []).append(y)
-            try:
-                order = sorted(means)
-            except TypeError:
-                order = list(means)
-            fig.add_trace({"type": "scatter", "mode": "lines", "x": order,
-                           "y": [float(np.mean(means[x])) for x in order], "name": gname, "legendgroup": gname,
-                           "showlegend": mi == 0, "line": {"color": color}}, row=row, col=col)
-            fig.update_xaxes(title_text=xname or "run", row=row, col=col)
-    fig.update_layout(height=max(360, 320 * nrows), template="plotly_white", margin={"l": 60, "r": 20, "t": 50,
-                                                                                       "b": 40},
-                      legend={"title": {"text": ", ".join(others) or None}} if others else {})
+    groups: dict[tuple[str, str, str], dict[Any, list[int]]] = {}  # rows of each point of each line
+    for k, r in enumerate(rows):
+        gk = (_key(r.get(lay.colour)) if lay.colour else "", _key(r.get(lay.dash)) if lay.dash else "",
+              _key(r.get(lay.facet)) if lay.facet else "")
+        groups.setdefault(gk, {})
+        groups[gk].setdefault(x_of(r) if lay.x else k + 1, []).append(k)  # type: ignore[arg-type]
+    order = [format_value(v) for v in xs_all] if x_cat else xs_all
+    for mi, metric in enumerate(metrics):
+        finite = [float(v) for v in (r.get(metric) for r in rows) if _finite(v)]
+        top = max(finite, default=1.0)
+        positive = [v for v in finite if v > 0]
+        log = bool(positive) and len(positive) == len(finite) and max(positive) / min(positive) > 100
+        cap = top * (1.6 if log else 1.08) if top > 0 else 1.0
+        has_inf = False
+        for ci, cv in enumerate(colours):
+            color = series_style(ci)[0]
+            for di, dv in enumerate(dashes):
+                for fi, fv in enumerate(facets):
+                    gk = (_key(cv) if lay.colour else "", _key(dv) if lay.dash else "", _key(fv) if lay.facet else "")
+                    pts = groups.get(gk)
+                    if not pts:
+                        continue
+                    if per_row == 2:
+                        row, col = mi // 2 + 1, mi % 2 + 1
+                    else:
+                        row, col = mi + 1, fi + 1
+                    xs, ys, lo, hi, inf_x, inf_text = [], [], [], [], [], []
+                    keys = [x for x in order if x in pts] if lay.x else sorted(pts)
+                    for x in keys:
+                        vals = [rows[k].get(metric) for k in pts[x]]
+                        nums = [float(v) for v in vals if is_number(v) and not math.isnan(float(v))]
+                        if not nums:
+                            continue
+                        if any(math.isinf(v) for v in nums):
+                            inf_x.append(x)
+                            n_inf = sum(math.isinf(v) for v in nums)
+                            inf_text.append(f"{metric} = ∞ in {n_inf} of {len(nums)} runs")
+                            continue
+                        xs.append(x)
+                        ys.append(float(np.mean(nums)))
+                        lo.append(ys[-1] - min(nums))
+                        hi.append(max(nums) - ys[-1])
+                    label = ", ".join(f"{p} = {format_value(v)}" for p, v in
+                                      ((lay.colour, cv), (lay.dash, dv), (lay.facet, fv)) if p)
+                    trace: dict[str, Any] = {
+                        "type": "scatter", "mode": "lines+markers", "x": xs, "y": ys,
+                        "name": format_value(cv) if lay.colour else "runs",
+                        "legendgroup": f"colour={_key(cv)}", "showlegend": False,
+                        "line": {"color": color, "width": 1.6, "dash": dash_names[di % len(dash_names)]},
+                        "marker": {"color": color, "size": 6},
+                        "hovertemplate": f"{html.escape(label) or 'all runs'}<br>{html.escape(lay.x or 'run')} = %{{x}}"
+                                         f"<br>{html.escape(metric)} = %{{y:.4g}}<extra></extra>",
+                    }
+                    if any(v > 0 for v in lo + hi):
+                        trace["error_y"] = {"type": "data", "symmetric": False, "array": hi, "arrayminus": lo,
+                                            "color": color, "thickness": 1, "width": 3}
+                    fig.add_trace(trace, row=row, col=col)
+                    if inf_x:
+                        has_inf = True
+                        fig.add_trace({"type": "scatter", "mode": "markers", "x": inf_x, "y": [cap] * len(inf_x),
+                                       "legendgroup": f"colour={_key(cv)}", "showlegend": False,
+                                       "name": format_value(cv) if lay.colour else "runs", "text": inf_text,
+                                       "marker": {"symbol": "triangle-up-open", "size": 9, "color": color},
+                                       "hovertemplate": f"{html.escape(label) or 'all runs'}<br>%{{x}}<br>%{{text}}"
+                                                        "<extra></extra>"}, row=row, col=col)
+        for fi in range(len(facets) if per_row == 1 else 1):
+            row, col = (mi + 1, fi + 1) if per_row == 1 else (mi // 2 + 1, mi % 2 + 1)
+            ytitle = metric_title(metric) + ("<br>▲: ∞" if has_inf else "")
+            fig.update_yaxes(type="log" if log else "linear", row=row, col=col,
+                             title_text=ytitle if (per_row == 2 or fi == 0) else None, title_font={"size": 11},
+                             **({"dtick": 1, "exponentformat": "power"} if log else {}))
+    xtitle = lay.x or "run"
+    for col in range(1, ncols + 1):
+        fig.update_xaxes(title_text=xtitle, row=nrows, col=col)
+        if per_row == 2 and len(metrics) % 2 == 1 and col == 2 and nrows > 1:
+            fig.update_xaxes(title_text=xtitle, showticklabels=True, row=nrows - 1, col=2)
+    fig.update_xaxes(showticklabels=True)  # on every row: the panels are read one by one
+    if x_cat:
+        fig.update_xaxes(type="category", categoryorder="array", categoryarray=order)
+    # the legend: the colours (each entry shows and hides its runs), then the key of the line styles
+    for ci, cv in enumerate(colours if lay.colour else []):
+        fig.add_trace({"type": "scatter", "mode": "lines+markers", "x": [None], "y": [None], "name": format_value(cv),
+                       "legendgroup": f"colour={_key(cv)}",
+                       "legendgrouptitle": {"text": lay.colour} if ci == 0 else None,
+                       "line": {"color": series_style(ci)[0], "width": 2}, "marker": {"size": 6}, "hoverinfo": "skip",
+                       "showlegend": True}, row=1, col=1)
+    for di, dv in enumerate(dashes if lay.dash else []):
+        fig.add_trace({"type": "scatter", "mode": "lines", "x": [None], "y": [None], "name": format_value(dv),
+                       "legendgroup": "dash", "legendgrouptitle": {"text": f"{lay.dash} (line style)"} if di == 0
+                       else None, "line": {"color": "#555", "width": 1.6, "dash": dash_names[di % len(dash_names)]},
+                       "hoverinfo": "skip", "showlegend": True}, row=1, col=1)
+    fig.update_layout(height=height, template="plotly_white",
+                      margin={"l": 70, "r": 20, "t": 60, "b": 50}, hovermode="closest",
+                      legend={"tracegroupgap": 4, "groupclick": "togglegroup", "font": {"size": 11}})
     return fig.to_plotly_json()
-

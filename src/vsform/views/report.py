@@ -12,8 +12,10 @@ request when opened (plotly.js is embedded, ``include_plotlyjs=True``):
 * the check report of Theorem 3.1 / 3.2 (:func:`vsform.sim.check.check`), a few metrics and the
   resolved scenario itself.
 
-A sweep's report (:func:`build_sweep_report`, :func:`write_sweep_report`) shows the metric table and one
-plot per metric against the first numeric parameter, one line per combination of the other parameters.
+A sweep's report (:func:`build_sweep_report`, :func:`write_sweep_report`) shows its metrics as small
+multiples (one row of panels per metric; the parameters as the x axis, colours, columns and line styles,
+categorical ones as categories: :func:`vsform.views.figure.sweep_layout`), what each metric means, and the
+metric table, which scrolls with its header and first column in view.
 
 This module writes the pages; the figures are built by :mod:`vsform.views.figure` (what goes in them,
 decimation, frames), the tables read by :mod:`vsform.views.table`, and the page's style sheet and scripts
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import html
 import json
+import math
 from collections.abc import Mapping, Sequence
 from functools import cache
 from importlib import resources
@@ -37,11 +40,12 @@ import yaml
 
 from vsform.config.load import scenario_from_dict
 from vsform.core.metrics import peak
-from vsform.errors import ScenarioError, VsformError
+from vsform.errors import DamagedFileError, ScenarioError, VsformError
 from vsform.io import atomic_path, plain_data
 from vsform.result import Result, formation_index, load_result, tracking_error_norm
 from vsform.sim.check import check
 from vsform.views.figure import (
+    METRIC_MEANINGS,
     UID_CENTRE,
     UID_CURSOR,
     UID_DESIRED,
@@ -51,11 +55,14 @@ from vsform.views.figure import (
     UID_STRUCTURE,
     UID_UNCOUPLED,
     ReportLimits,
+    SweepLayout,
     decimate,
     format_value,
     graph_edges,
+    metric_title,
     report_figure,
     sweep_figure,
+    sweep_layout,
     virtual_centre,
 )
 from vsform.views.frames import frame_indices, structure_outline
@@ -87,6 +94,7 @@ __all__ = [
     "structure_outline",
     "sweep_columns",
     "sweep_figure",
+    "sweep_layout",
     "virtual_centre",
     "write_report",
     "write_sweep_report",
@@ -332,13 +340,23 @@ def report_directory(directory: str | Path, *, limits: ReportLimits | None = Non
 
 
 def _read_summary(path: Path) -> dict[str, Any] | None:
+    """A run's summary.json (None where there is none); a damaged one raises DamagedFileError (one line)."""
     if not path.exists():
         return None
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ScenarioError(f"{path}: not a JSON summary ({exc})") from None
-    return data if isinstance(data, dict) else None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DamagedFileError(path, f"not valid JSON (truncated or overwritten?): {exc}") from None
+    if not isinstance(data, dict):
+        raise DamagedFileError(path, f"expected a JSON object, the run's summary; got a {type(data).__name__}")
+    report = check_dict(data)
+    conditions = report.get("conditions") if report is not None else None
+    if conditions is not None and not (isinstance(conditions, list) and all(
+            isinstance(c, Mapping) and isinstance(c.get("values") or {}, Mapping) for c in conditions)):
+        raise DamagedFileError(path, "its check report's conditions are not a list of objects with values")
+    return data
 
 
 _SUMMARY_SKIP = frozenset({"check", "check_report", "solver", "overrides", "robots", "scenario", "source"})
@@ -369,6 +387,23 @@ def _summary_metrics(summary: Mapping[str, Any]) -> dict[str, Any] | None:
 # ----------------------------------------------------------------------------------------------------
 
 
+def _layout_note(layout: SweepLayout, infinite: bool) -> str:
+    roles = [(layout.x, "along x" + (" (categories)" if layout.x in layout.categorical else "")),
+             (layout.colour, "colours"), (layout.facet, "columns of panels"), (layout.dash, "line styles")]
+    parts = [f"<b>{html.escape(p)}</b> {what}" for p, what in roles if p]
+    if layout.averaged:
+        parts.append("averaged over " + ", ".join(f"<b>{html.escape(p)}</b>" for p in layout.averaged))
+    inf = "; ▲ at the top of a panel: a mean that is infinite (a run that did not recover)" if infinite else ""
+    return ("<p class='sub'>" + "; ".join(parts) + ". A point is the mean of its runs (the repeats), its bar "
+            f"their range{inf}. Click a legend entry to hide or show its runs.</p>") if parts else ""
+
+
+def _metric_list(metrics: Sequence[str]) -> str:
+    items = [f"<dt>{html.escape(metric_title(m))}</dt><dd>{html.escape(METRIC_MEANINGS[m][1])}</dd>"
+             for m in metrics if m in METRIC_MEANINGS]
+    return f"<dl class='metrics'>{''.join(items)}</dl>" if items else ""
+
+
 def build_sweep_report(
     rows: Sequence[Mapping[str, Any]],
     *,
@@ -376,8 +411,9 @@ def build_sweep_report(
     metrics: Sequence[str] | None = None,
     title: str = "sweep",
 ) -> str:
-    """The HTML text of a sweep's report: its metric table and one plot per metric (see
-    :func:`sweep_columns` for how parameters and metrics are told apart when not given)."""
+    """The HTML text of a sweep's report: small multiples of its metrics (:func:`sweep_figure`), what
+    each metric means, and its table (scrolling, its header and first column kept in view); see
+    :func:`sweep_columns` for how parameters and metrics are told apart when not given."""
     rows = [dict(r) for r in rows]
     params, mets = sweep_columns(rows, parameters, metrics)
     columns: list[str] = []
@@ -403,13 +439,16 @@ def build_sweep_report(
         f"metrics: {html.escape(', '.join(mets) or 'none')}</p>",
     ]
     if fig is not None:
-        parts.append(_plotly_html(fig, "vsform-sweep"))
+        infinite = any(is_number(v) and math.isinf(v) for r in rows for v in (r.get(m) for m in mets))
+        parts += [_layout_note(sweep_layout(rows, params), infinite), _plotly_html(fig, "vsform-sweep"),
+                  _metric_list(mets)]
     else:
         parts.append("<p class='note'>no numeric metric to plot</p>")
     parts += ["<h2>Metric table</h2>",
-              f"<div class='tablewrap'><table id='metrics'><tr>{head}</tr>{''.join(body_rows)}</table></div>",
+              f"<div class='tablewrap'><table id='metrics'><thead><tr>{head}</tr></thead><tbody>"
+              f"{''.join(body_rows)}</tbody></table></div>",
               "<p class='sub'>vsform — Sadowska et al., Int. J. Control 84(11), 2011.</p>"]
-    return _page(f"vsform sweep: {title}", "\n".join(parts))
+    return _page(f"vsform sweep: {title}", "\n".join(p for p in parts if p))
 
 
 def write_sweep_report(
@@ -431,7 +470,7 @@ def write_sweep_report(
     if isinstance(rows, str | Path):
         source = Path(rows)
         table = read_rows(source)
-        title = title or source.stem
+        title = title or _sweep_name(source.parent) or source.stem
         if parameters is None or metrics is None:
             roles = read_table_roles(source.parent)
             if roles is not None:
@@ -446,3 +485,12 @@ def write_sweep_report(
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return path
+
+
+def _sweep_name(directory: Path) -> str | None:
+    """The name of the sweep whose output ``directory`` is (its ``sweep.json``), if it has one."""
+    try:
+        name = json.loads((directory / "sweep.json").read_text(encoding="utf-8"))["sweep"]["name"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return f"sweep {name}" if isinstance(name, str) and name else None

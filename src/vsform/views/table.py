@@ -14,7 +14,7 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from vsform.errors import ScenarioError
 
@@ -98,7 +98,7 @@ def _cell(text: str | None) -> Any:
         return s
 
 
-def is_number(v: Any) -> bool:
+def is_number(v: Any) -> TypeGuard[int | float]:
     """Whether a cell holds a number (bool is not one)."""
     return isinstance(v, int | float) and not isinstance(v, bool)
 

@@ -56,3 +56,27 @@ class SimulationError(VsformError, RuntimeError):
 
 class CommunicationError(VsformError):
     """A message could not be sent, received or decoded."""
+
+
+class DamagedFileError(ScenarioError):
+    """A file vsform wrote (``result.nc``, ``summary.json``...) cannot be read as written: truncated,
+    overwritten, bit-flipped, or failing its checksum. Exit status 2, like any bad input.
+
+    The message is one line: the file, then what is wrong with it (never a parser's traceback).
+
+    Attributes
+    ----------
+    path : str
+        The file, as the user named it.
+    reason : str
+        What is wrong, in words.
+    """
+
+    def __init__(self, path: Any, reason: str) -> None:
+        self.path = str(path)
+        self.reason = " ".join(str(reason).split())  # one line: a parser's multi-line text folded
+        super().__init__(f"{self.path}: damaged file: {self.reason}")
+
+
+class OutputBusyError(ScenarioError):
+    """Another vsform process is writing the same output directory (its lock is held). Exit status 2."""

@@ -1,8 +1,10 @@
-"""Plain data and files that are never half-written: atomic writes (a temporary file renamed when
-complete), CSV tables with exact, shortest round trips, numpy values as YAML/JSON-ready Python data."""
+"""Plain data and files that are never half-written: atomic writes (a temporary file, flushed to the disk,
+renamed when complete), CSV tables with exact, shortest round trips, numpy values as YAML/JSON-ready
+Python data."""
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Iterator, Mapping
@@ -33,10 +35,55 @@ def umask() -> int:
     return mask
 
 
+def fsync_file(path: str | Path) -> None:
+    """Flush a file's data to the disk (``fsync``), so that a rename after it never exposes a file whose
+    blocks a power cut would lose."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def fsync_directory(path: str | Path) -> None:
+    """Flush a directory's entries to the disk (``fsync`` of the directory), so that a rename into it
+    survives a power cut. Where directories cannot be synced (Windows; some file systems say EINVAL) this
+    does nothing: the rename is still atomic, only not yet durable."""
+    if os.name == "nt":
+        return
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError as exc:
+        if exc.errno not in (errno.EINVAL, errno.ENOTSUP, errno.EBADF, errno.EACCES):
+            raise
+    finally:
+        os.close(fd)
+
+
+def fsync_tree(root: str | Path) -> None:
+    """:func:`fsync_file` every regular file below ``root`` and :func:`fsync_directory` every directory
+    (deepest first), without following symbolic links. A file that cannot be opened (a user's unreadable
+    file carried into the tree) is skipped: it is not this command's data."""
+    for dirpath, _, filenames in os.walk(root, topdown=False):
+        for f in filenames:
+            path = os.path.join(dirpath, f)
+            if not os.path.islink(path):
+                try:
+                    fsync_file(path)
+                except PermissionError:
+                    continue
+        fsync_directory(dirpath)
+
+
 @contextmanager
 def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
-    """Yield a temporary path beside ``path`` (ending in ``suffix``); it is renamed onto ``path`` only if
-    the block succeeds, and removed otherwise."""
+    """Yield a temporary path beside ``path`` (ending in ``suffix``); if the block succeeds it is flushed to
+    the disk (``fsync``), renamed onto ``path``, and the directory flushed too, so that ``path`` is either
+    the old file or the whole new one, even after a crash or a power cut; otherwise it is removed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
@@ -45,7 +92,10 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     tmp = Path(name)
     try:
         yield tmp
+        if tmp.is_file():
+            fsync_file(tmp)
         os.replace(tmp, path)
+        fsync_directory(path.parent)
     finally:
         tmp.unlink(missing_ok=True)
 

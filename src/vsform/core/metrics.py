@@ -17,30 +17,328 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# ------------------------------------------------------------------------------------------------ pairwise
+# Index (43) and the pairwise metrics in bounded memory. The one-shot formula these replace,
+#     i, j = np.triu_indices(n, 1)
+#     2 * np.sum((norm(r[:, i] - r[:, j], axis=-1) - norm(p[:, i] - p[:, j], axis=-1)) ** 2, axis=1)
+# held n_t x N(N-1)/2 values several times over (75 GiB at N = 10^4). Its numbers are kept bit for bit by
+# adding the same values in the same order: numpy lays the fancy-indexed values out pair-major, so its
+# np.sum over the pairs is a plain running sum in the order of np.triu_indices, sample by sample (numpy's
+# pairwise summation only when there is a single sample, a contiguous row). Every value is computed by
+# the same operations (dx*dx + dy*dy, sqrt, difference, square), so chunks of samples and of pairs --
+# the running sum carried from chunk to chunk, or for one sample the nodes of numpy's pairwise tree --
+# and the compiled kernel give the same bits as the one-shot formula (tests/test_metrics.py).
 
-def formation_index_of(positions: np.ndarray, places: np.ndarray) -> np.ndarray:
+INDEX_CHUNK = 1 << 20
+"""Most (sample, pair) values that :func:`formation_index_of` and the other pairwise metrics hold at once
+(a few float64 temporaries of this many values: about 50 MiB at most, whatever N and n_t)."""
+
+JIT_FROM = 1 << 24
+"""Pair-samples (n_t x pairs) from which the pairwise metrics use the compiled kernel (extra ``[fast]``);
+below it numpy is quicker than loading the kernel. Both give the same bits."""
+
+_BLOCK = 32
+"""Samples per block of the compiled kernel: each block's running sums advance pair by pair in SIMD lanes,
+and the blocks are shared among the threads."""
+
+
+def pair_count(n: int) -> int:
+    """Unordered pairs of n robots, n(n-1)/2."""
+    return n * (n - 1) // 2
+
+
+class _Pairs:
+    """The pairs a pairwise metric runs over, in order: every pair of n robots in the order of
+    ``np.triu_indices(n, 1)`` (never built at once), or an explicit (E, 2) list (a graph's edges)."""
+
+    def __init__(self, n: int, edges: np.ndarray | None = None) -> None:
+        self.n = n
+        self.edges = edges
+        self.count = pair_count(n) if edges is None else len(edges)
+        i = np.arange(n, dtype=np.int64)
+        self.starts = i * (2 * n - i - 1) // 2  # where row i, the pairs (i, i+1..n-1), begins
+
+    def slice(self, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+        """(i, j) of the pairs a..b-1."""
+        if self.edges is not None:
+            return self.edges[a:b, 0], self.edges[a:b, 1]
+        k = np.arange(a, b, dtype=np.int64)
+        i = np.searchsorted(self.starts, k, side="right") - 1
+        return i, k - self.starts[i] + i + 1
+
+
+def _distance(x: np.ndarray, y: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """||(x, y)_i - (x, y)_j|| along the first axis of the (N, ...) coordinates, (m, ...); the arithmetic of
+    ``np.linalg.norm(..., axis=-1)`` on two components: sqrt(dx*dx + dy*dy)."""
+    dx = x[i] - x[j]
+    dy = y[i] - y[j]
+    np.multiply(dx, dx, out=dx)
+    np.multiply(dy, dy, out=dy)
+    np.add(dx, dy, out=dx)
+    return np.sqrt(dx, out=dx)
+
+
+def _squares(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray, i: np.ndarray, j: np.ndarray,
+             dp: np.ndarray | None) -> np.ndarray:
+    """(m, T) (||r_i - r_j|| - ||p_i - p_j||)^2 of the pairs (i, j) at T samples; x, y, px, py (N, T), or
+    dp (m, 1) when the places are constant."""
+    d = _distance(x, y, i, j)
+    d -= _distance(px, py, i, j) if dp is None else dp
+    return np.multiply(d, d, out=d)
+
+
+def _split(m: int) -> int:
+    """Where numpy's pairwise summation cuts a span of m > 128 values: half, down to a multiple of 8."""
+    half = m // 2
+    return half - half % 8
+
+
+def _sums_one_sample(xy: np.ndarray, pxy: np.ndarray, pairs: _Pairs, chunk: int) -> float:
+    """The sum over the pairs at a single sample as ``np.sum`` adds one contiguous row (pairwise: blocks
+    of 128 with eight accumulators, spans cut at :func:`_split`): each leaf here is a node of that tree,
+    summed by ``np.sum`` itself, and the nodes are added as the tree adds them."""
+    constant = pxy.ndim == 2
+
+    def node(a: int, m: int) -> float:
+        if m > max(chunk, 128):  # numpy itself adds up to 128 values in one block
+            h = _split(m)
+            return node(a, h) + node(a + h, m - h)
+        i, j = pairs.slice(a, a + m)
+        px, py = (pxy[:, 0], pxy[:, 1]) if constant else (pxy[0, :, 0], pxy[0, :, 1])
+        v = _squares(xy[0, :, 0], xy[0, :, 1], px, py, i, j, None)
+        return float(np.sum(v[None], axis=1)[0])
+
+    return node(0, pairs.count)
+
+
+def _sums_numpy(xy: np.ndarray, pxy: np.ndarray, pairs: _Pairs, chunk: int) -> np.ndarray:
+    """Running sums over the pairs, sample by sample (n_t >= 2), in chunks of at most ``chunk`` values:
+    the sum so far is the first row of each chunk, which ``np.add.accumulate`` carries down its pairs."""
+    n_t, n = xy.shape[:2]
+    constant = pxy.ndim == 2
+    rows = min(n_t, max(1, min(256, chunk // (4 * n))))
+    m_most = max(1, min(pairs.count, chunk // rows))
+    out = np.empty(n_t)
+    for t0 in range(0, n_t, rows):
+        t1 = min(n_t, t0 + rows)
+        x, y = (np.ascontiguousarray(xy[t0:t1, :, c].T) for c in (0, 1))  # (N, T): gathers come out pair-major
+        px, py = ((pxy[:, 0], pxy[:, 1]) if constant
+                  else tuple(np.ascontiguousarray(pxy[t0:t1, :, c].T) for c in (0, 1)))
+        total = np.zeros(t1 - t0)
+        for a in range(0, pairs.count, m_most):
+            i, j = pairs.slice(a, min(pairs.count, a + m_most))
+            dp = _distance(px, py, i, j)[:, None] if constant else None
+            buf = np.empty((len(i) + 1, t1 - t0))
+            buf[0] = total
+            buf[1:] = _squares(x, y, px, py, i, j, dp)
+            np.add.accumulate(buf, axis=0, out=buf)  # a running sum, row after row: the order of the pairs
+            total = buf[-1].copy()
+        out[t0:t1] = total
+    return out
+
+
+# The compiled kernel: plain functions here (numba is an optional extra, and the core does not import it at
+# module level), compiled by _compiled() when numba is installed and cached on disk. The samples go in
+# blocks of _BLOCK (x, y as (blocks, N, _BLOCK)), each block's running sums advanced pair by pair in the
+# order above, the blocks shared among the threads: the same values added in the same order, the same bits.
+
+_prange = range
+"""The kernel's loop over blocks: numba.prange once :func:`_compiled` has run (range as plain Python)."""
+
+_KERNELS: dict[str, object] = {}
+
+
+def _kernel_pair(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray, constant: bool, b: int, i: int,
+                 j: int, out: np.ndarray) -> None:
+    if constant:
+        ex = px[0, i, 0] - px[0, j, 0]
+        ey = py[0, i, 0] - py[0, j, 0]
+        dp = np.sqrt(ex * ex + ey * ey)
+        for t in range(x.shape[2]):
+            dx = x[b, i, t] - x[b, j, t]
+            dy = y[b, i, t] - y[b, j, t]
+            d = np.sqrt(dx * dx + dy * dy) - dp
+            out[b, t] += d * d
+    else:
+        for t in range(x.shape[2]):
+            dx = x[b, i, t] - x[b, j, t]
+            dy = y[b, i, t] - y[b, j, t]
+            ex = px[b, i, t] - px[b, j, t]
+            ey = py[b, i, t] - py[b, j, t]
+            d = np.sqrt(dx * dx + dy * dy) - np.sqrt(ex * ex + ey * ey)
+            out[b, t] += d * d
+
+
+def _kernel(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray, edges: np.ndarray,
+            out: np.ndarray) -> None:
+    """out[b, t] += the values of every pair, in order (all pairs when ``edges`` is empty)."""
+    n = x.shape[1]
+    constant = px.shape[0] == 1 and px.shape[2] == 1
+    for b in _prange(x.shape[0]):
+        if edges.shape[0] == 0:
+            for i in range(n - 1):
+                for j in range(i + 1, n):
+                    _kernel_pair(x, y, px, py, constant, b, i, j, out)
+        else:
+            for k in range(edges.shape[0]):
+                _kernel_pair(x, y, px, py, constant, b, edges[k, 0], edges[k, 1], out)
+
+
+def _compiled() -> object | None:
+    """The compiled kernel of the pairwise sums (numba, extra ``[fast]``), or None without numba."""
+    global _prange
+    if "pairs" not in _KERNELS:
+        try:
+            import numba  # optional extra [fast]: the compiled pairwise kernel, only for large N x n_t
+            from numba.extending import register_jitable  # optional extra [fast], as above
+        except ImportError:
+            _KERNELS["pairs"] = None
+        else:
+            register_jitable(inline="always")(_kernel_pair)
+            _prange = numba.prange
+            _KERNELS["pairs"] = numba.njit(cache=True, error_model="numpy", parallel=True)(_kernel)
+    return _KERNELS["pairs"]
+
+
+def _blocks(a: np.ndarray, nb: int) -> np.ndarray:
+    """(T, N) samples as (nb, N, _BLOCK) contiguous blocks (the last padded with its last sample)."""
+    t = a.shape[0]
+    pad = nb * _BLOCK - t
+    if pad:
+        a = np.concatenate([a, np.repeat(a[-1:], pad, axis=0)])
+    return np.ascontiguousarray(a.reshape(nb, _BLOCK, a.shape[1]).transpose(0, 2, 1))
+
+
+def _sums_compiled(kernel: object, xy: np.ndarray, pxy: np.ndarray, pairs: _Pairs, chunk: int) -> np.ndarray:
+    """As :func:`_sums_numpy`, by the compiled kernel, in chunks of samples of about ``chunk`` values of
+    the coordinates (the pairs are not materialised at all)."""
+    n_t, n = xy.shape[:2]
+    constant = pxy.ndim == 2
+    nb_most = max(1, chunk // (_BLOCK * n * (2 if constant else 4)))
+    edges = pairs.edges if pairs.edges is not None else np.zeros((0, 2), np.int64)
+    out = np.empty(n_t)
+    step = nb_most * _BLOCK
+    for t0 in range(0, n_t, step):
+        t1 = min(n_t, t0 + step)
+        nb = -(-(t1 - t0) // _BLOCK)
+        x, y = _blocks(xy[t0:t1, :, 0], nb), _blocks(xy[t0:t1, :, 1], nb)
+        if constant:
+            px, py = pxy[None, :, 0:1].copy(), pxy[None, :, 1:2].copy()
+        else:
+            px, py = _blocks(pxy[t0:t1, :, 0], nb), _blocks(pxy[t0:t1, :, 1], nb)
+        acc = np.zeros((nb, _BLOCK))
+        kernel(x, y, px, py, edges, acc)  # type: ignore[operator]
+        out[t0:t1] = acc.reshape(-1)[: t1 - t0]
+    return out
+
+
+def _pair_sums(positions: np.ndarray, places: np.ndarray, pairs: _Pairs, chunk: int | None,
+               compiled: bool | None) -> np.ndarray:
+    """(n_t,) sum over ``pairs`` of (||r_i - r_j|| - ||p_i - p_j||)^2, bit for bit as ``np.sum`` over all
+    of them at once gives it, in bounded memory: numpy in chunks of ``chunk`` values (default
+    :data:`INDEX_CHUNK`), or the compiled kernel (``compiled`` None: when numba is installed and the work
+    reaches :data:`JIT_FROM` pair-samples)."""
+    n_t = positions.shape[0]
+    chunk = max(16, chunk or INDEX_CHUNK)
+    if pairs.count == 0 or n_t == 0:
+        return np.zeros(n_t)
+    if n_t == 1:
+        return np.array([_sums_one_sample(positions, places, pairs, chunk)])
+    kernel = None
+    if compiled or (compiled is None and n_t * pairs.count >= JIT_FROM):
+        kernel = _compiled()
+        if kernel is None and compiled:
+            raise RuntimeError("compiled=True needs numba: pip install 'vsform[fast]'")
+    if kernel is None or positions.dtype != np.float64 or places.dtype != np.float64:
+        return _sums_numpy(positions, places, pairs, chunk)
+    return _sums_compiled(kernel, positions, places, pairs, chunk)
+
+
+def _operands(positions: np.ndarray, places: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """positions (n_t, N, 2); places (N, 2) when constant, else (n_t, N, 2) (broadcast if need be)."""
+    positions = np.asarray(positions)
+    places = np.asarray(places)
+    if places.shape != positions.shape and places.shape != positions.shape[1:]:
+        places = np.broadcast_to(places, positions.shape)
+    return positions, places
+
+
+def formation_index_of(positions: np.ndarray, places: np.ndarray, *, chunk: int | None = None,
+                       compiled: bool | None = None) -> np.ndarray:
     """Formation geometry maintenance index, Eq. (43), for any N.
 
     I(t) = sum_i sum_{j != i} (||r_i(t) - r_j(t)|| - ||p_i(t) - p_j(t)||)^2, each unordered pair counted
     twice, r_i = (x_i, y_i) the robots' positions and p_i(t) their places.
 
+    In bounded memory: at most ``chunk`` (default :data:`INDEX_CHUNK`) (sample, pair) values at a time,
+    never the N(N-1)/2 pairs at every sample at once; with the extra ``[fast]``, and from
+    :data:`JIT_FROM` pair-samples on, by a compiled kernel in parallel over the samples. Either way the
+    numbers are bit for bit those of the one-shot numpy formula (the same values added in the same
+    order; see the comment above). Time: O(n_t N^2), docs/performance.md (:func:`index_seconds`).
+
     Parameters
     ----------
     positions : (n_t, N, 2) robot positions [m]
     places : (n_t, N, 2) places in the virtual centre's frame, or (N, 2) when constant [m]
+    chunk : most (sample, pair) values held at once
+    compiled : True: the compiled kernel (numba needed); False: numpy; None: chosen by size
 
     Returns
     -------
     (n_t,) I(t) [m^2]; zeros for fewer than two robots.
     """
-    places = np.broadcast_to(places, positions.shape)
+    positions, places = _operands(positions, places)
     n = positions.shape[1]
     if n < 2:
         return np.zeros(positions.shape[0])
-    i, j = np.triu_indices(n, k=1)
-    dr = np.linalg.norm(positions[:, i] - positions[:, j], axis=-1)
-    dp = np.linalg.norm(places[:, i] - places[:, j], axis=-1)
-    return 2.0 * np.sum((dr - dp) ** 2, axis=1)
+    return 2.0 * _pair_sums(positions, places, _Pairs(n), chunk, compiled)
+
+
+def graph_pairs(edges: np.ndarray, n: int) -> np.ndarray:
+    """(E, 2) the unordered pairs {i, j}, i < j, joined by an edge in either direction, each once, in the
+    order of ``np.triu_indices(n, 1)``."""
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    if e.size and (e.min() < 0 or e.max() >= n):
+        raise ValueError(f"graph_pairs: robot indices must lie in 0..{n - 1}; got {e.min()}..{e.max()}")
+    e = np.sort(e[e[:, 0] != e[:, 1]], axis=1)
+    return np.unique(e, axis=0) if len(e) else np.zeros((0, 2), np.int64)
+
+
+def edge_formation_index_of(positions: np.ndarray, places: np.ndarray, edges: np.ndarray, *,
+                            chunk: int | None = None, compiled: bool | None = None) -> np.ndarray:
+    """The formation index over the graph's edges -- not Eq. (43), its sum restricted to the pairs that
+    communicate:
+
+    I_E(t) = sum over the edges {i, j} of 2 (||r_i(t) - r_j(t)|| - ||p_i(t) - p_j(t)||)^2,
+
+    each undirected edge counted twice, as (43) counts each pair, so that I_E = I for the complete graph
+    (bit for bit) and 0 <= I_E <= I. O(n_t E) where (43) is O(n_t N^2): the index to report beside (43)
+    for very large formations, where (43) takes long (docs/performance.md). Memory and compilation as
+    :func:`formation_index_of`.
+
+    Parameters
+    ----------
+    positions, places : as for :func:`formation_index_of`
+    edges : (E, 2) 0-based robot indices of the graph's edges (``Graph.edges``; direction and repeats do
+        not matter, see :func:`graph_pairs`)
+
+    Returns
+    -------
+    (n_t,) I_E(t) [m^2]; zeros without edges.
+    """
+    positions, places = _operands(positions, places)
+    pairs = _Pairs(positions.shape[1], graph_pairs(edges, positions.shape[1]))
+    return 2.0 * _pair_sums(positions, places, pairs, chunk, compiled)
+
+
+INDEX_NS = {"compiled": 1.0, "numpy": 12.0}
+"""Measured cost of (43) per pair and sample [ns] on this project's machine (docs/performance.md)."""
+
+
+def index_seconds(n_robots: int, n_t: int, compiled: bool) -> float:
+    """About how long :func:`formation_index_of` takes [s]: pair-samples times :data:`INDEX_NS` (a loaded
+    machine can take twice as long)."""
+    return pair_count(n_robots) * n_t * INDEX_NS["compiled" if compiled else "numpy"] * 1e-9
 
 
 def position_error_norm(error: np.ndarray) -> np.ndarray:

@@ -64,6 +64,7 @@ from vsform.version import __version__
 from vsform.views.animate import FORMATS, animate
 from vsform.views.plot import standard_figures
 from vsform.views.report import REPORT_NAME, report_directory, write_report, write_sweep_report
+from vsform.views.style import figure_formats
 
 app = typer.Typer(cls=Group, add_completion=False, no_args_is_help=True,
                   help="Distributed formation control of unicycle robots (Sadowska et al., Int. J. Control "
@@ -289,11 +290,11 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 
 
 def _write_summary_and_views(tmp: Path, result: Any, report: Any, summary: dict[str, Any], figures: bool,
-                             html_report: bool) -> None:
+                             html_report: bool, formats: tuple[str, ...] = ("png",)) -> None:
     """The parts of a run directory that `run` and `launch` share: summary.json, figures/, report.html."""
     _write_json(tmp / "summary.json", summary)
     if figures:
-        standard_figures(result, tmp / "figures")
+        standard_figures(result, tmp / "figures", formats=formats)
     if html_report:
         write_report(result, tmp, report)
 
@@ -389,6 +390,11 @@ def _warn_before(report: CheckReport) -> None:
              "(the theorem does not guarantee this run: it exits 1)", "warning")
 
 
+FigureFormatOption = Annotated[list[str] | None, typer.Option(
+    "--figure-format", metavar="FMT", help="also write the figures as pdf and/or svg (repeatable, or pdf,svg); "
+    "PNG is always written", show_default=False)]
+
+
 @app.command("run", cls=Command)
 def run_command(
     scenario: ScenarioArgument,
@@ -401,6 +407,7 @@ def run_command(
     figures: Annotated[bool, typer.Option("--figures/--no-figures", help="draw figures/*.png")] = True,
     html_report: Annotated[bool, typer.Option("--report", help="also write report.html (needs the extra \\[viewer])")]
     = False,
+    figure_format: FigureFormatOption = None,
 ) -> None:
     """Simulate a scenario; write result.nc, trajectory.csv, index.csv, summary.json, scenario.yaml and figures/.
 
@@ -413,6 +420,7 @@ def run_command(
     """
 
     def body() -> int:
+        formats = figure_formats(figure_format)
         overrides = list(set_ or [])
         sc = load_scenario(scenario, overrides)
         slug = re.sub(r"[^A-Za-z0-9._-]+", "-", sc.name).strip(".-") or "run"  # a name is not a path
@@ -451,7 +459,7 @@ def run_command(
                     warnings.simplefilter("ignore", RuntimeWarning)  # figures of a diverged run
                     summary = {**outcome.summary_fields(), **run_summary(result, report, str(scenario), overrides,
                                                                           wall)}
-                    _write_summary_and_views(tmp, result, report, summary, figures, html_report)
+                    _write_summary_and_views(tmp, result, report, summary, figures, html_report, formats)
         if result is not None:
             fi = formation_index(result)
             out_console.print(f"{sc.name}: {result.n_robots} robots, {sc.law} law, t = 0..{sc.duration:g} s "
@@ -491,14 +499,16 @@ def plot_command(
     out: Annotated[Path | None, typer.Option("--out", "-o", metavar="DIR", help="figure directory (default "
                                              "DIR/figures)", show_default=False)] = None,
     force: ForceOption = False,
+    figure_format: FigureFormatOption = None,
 ) -> None:
     """Re-draw the figures of a saved run (paths, index I(t), errors, inputs) from its result.nc."""
 
     def body() -> int:
+        formats = figure_formats(figure_format)
         result = load_result(_result_file(directory))
         target = out if out is not None else (directory if directory.is_dir() else directory.parent) / "figures"
         with staged_files(target, force, _note) as tmp:
-            names = [p.name for p in standard_figures(result, tmp)]
+            names = [p.name for p in standard_figures(result, tmp, formats=formats)]
         out_console.print(f"wrote {', '.join(str(target / n) for n in names)}", highlight=False, soft_wrap=True)
         return 0
 
@@ -534,8 +544,13 @@ def animate_command(
         base = directory if directory.is_dir() else directory.parent
         target = out if out is not None else base / f"animation.{kind}"
         refuse_existing([target], force)
-        with terminate_as_interrupt():
-            path = animate(result, target, fmt=kind, fps=fps, max_frames=frames, dpi=dpi)  # type: ignore[arg-type]
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        with terminate_as_interrupt(), Progress(TextColumn(f"animating {target.name}"), BarColumn(),
+                                                MofNCompleteColumn(), TimeElapsedColumn(), console=console) as bar:
+            task = bar.add_task("frames", total=None)
+            path = animate(result, target, fmt=kind, fps=fps, max_frames=frames, dpi=dpi,  # type: ignore[arg-type]
+                           progress=lambda done, total: bar.update(task, completed=done, total=total))
         out_console.print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)", highlight=False, soft_wrap=True)
         return 0
 

@@ -31,6 +31,7 @@ from vsform.errors import ScenarioError
 from vsform.io import atomic_path
 from vsform.result import Result, formation_index, tracking_error_norm
 from vsform.views.frames import structure_outline
+from vsform.views.safety import draw_geometry, safety_figure
 from vsform.views.style import (
     FIGURE_FORMATS,
     GRID_LW,
@@ -564,7 +565,13 @@ def standard_figures(
         ("errors", errors_figure(result, title=f"{name}: tracking errors, Eq. (14)")),
         ("inputs", inputs_figure(result, title=f"{name}: {what}, {law}")),
     ]
+    guarded = bool(result.scenario) and any(result.scenario.get(k) for k in ("safety", "obstacles", "arena"))
+    if guarded:  # the obstacles, the arena and the safety discs on the paths (vsform.sim.safety)
+        for ax in figures[0][1].axes[:1]:
+            draw_geometry(ax, result.scenario)
     out: list[Path] = []
     for stem, fig in figures:
         out += write_figure(fig, directory / f"{stem}.png", formats)
+    if guarded:  # distances over the run against the safety distance, and where the filter acted
+        out.append(safety_figure(result, directory / "safety.png"))
     return out

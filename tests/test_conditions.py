@@ -3,16 +3,20 @@ import tracemalloc
 
 import numpy as np
 import pytest
+import scipy.sparse as sps
 from conftest import triangle, triangle_dict
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.ndimage import maximum_filter1d
 
+import vsform
 from vsform import paper
 from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
 from vsform.core.closed_loop import System
 from vsform.core.conditions import (
+    DECAY_NAME,
+    Condition,
     _connected,
     _desired_numbers,
     check_system,
@@ -22,11 +26,13 @@ from vsform.core.conditions import (
     gershgorin_bounds,
     log_product,
     persistence_of_excitation,
+    slow_position_rate,
     smallest_eigenvalue,
 )
 from vsform.core.formation import Formation, Shape
 from vsform.core.graph import Graph
 from vsform.core.law import DynamicGains, GainMatrices, TrackingGains
+from vsform.core.metrics import decay_rate
 from vsform.core.reference import UnicycleReference
 from vsform.sim.check import check
 from vsform.timebase import output_grid
@@ -367,3 +373,151 @@ def test_exp_text_formats_what_a_float_cannot_hold():
     assert exp_text(math.log(9.99996) - 5000 * math.log(10.0)) == "1e-4999"
     assert exp_text(math.log(3.2) - 76543 * math.log(10.0)) == "3.2e-76543"
     assert exp_text(-math.inf) == "0"
+
+
+# ----------------------------------------------------------------------------------------------------
+# Issue 12: what to expect, the slowest error decay rate (an estimate)
+# ----------------------------------------------------------------------------------------------------
+
+
+def _tail_rate(t: np.ndarray, signal: np.ndarray, hi: float = 0.1, lo: float = 1e-5) -> float:
+    """The exponential rate of ``signal``'s envelope while it falls from ``hi`` to ``lo`` times its peak
+    (above the integrator's floor), by vsform.core.metrics.decay_rate."""
+    k = int(np.argmax(signal))
+    env = np.maximum.accumulate(signal[k:][::-1])[::-1]
+    te = t[k:]
+    start = te[np.nonzero(env <= hi * signal[k])[0][0]]
+    below = np.nonzero(env < lo * signal[k])[0]
+    end = te[below[0]] if below.size else te[-1]
+    return decay_rate(te, env, (start, end))
+
+
+def _decay(rep) -> Condition:
+    return _by_name(rep)[DECAY_NAME]
+
+
+def test_heading_rate_is_lambda_min_of_c_theta_and_a_run_decays_at_it():
+    """theta_e' = -C^theta theta_e exactly under (16): the estimate's heading rate is lambda_min(C^theta) (the
+    unequal gains and couplings of the test triangle: not one of the gains), and a simulated run's heading
+    errors, from headings that excite every mode, decay at that rate."""
+    d = triangle_dict("kinematic", duration=30.0)
+    d["robots"][0]["pose"][2], d["robots"][2]["pose"][2] = 2.0, -1.4
+    d["robots"][0]["gains"]["c_theta"] = 0.8  # (0.9 makes 0.9 an eigenvalue of C^theta, by chance)
+    sc = scenario_from_dict(d, "t")
+    rep = check(sc)
+    c = _decay(rep)
+    lam = _by_name(rep)["C^theta positive definite"].values["min_eigenvalue"]
+    C = build_system(sc).matrices.C_theta.toarray()
+    assert lam == pytest.approx(float(np.linalg.eigvalsh(C).min()), rel=1e-12)
+    assert c.informational and c.holds and c.values["heading_rate"] == lam == c.values["heading_rate_upper"]
+    assert min(abs(lam - g) for g in (0.8, 1.3, 0.7)) > 0.05
+    r = vsform.simulate(sc)
+    t = np.asarray(r.t)
+    theta = np.linalg.norm(np.asarray(r.error)[..., 2], axis=1)
+    assert _tail_rate(t, theta, 1e-2, 1e-8) == pytest.approx(lam, rel=0.01)
+
+
+def test_dynamic_heading_rate_includes_c_omega():
+    """Theorem 3.2: Omega_e' = -C^omega Omega_e drives Theta_e' = -C^theta Theta_e - Omega_e (41), so the
+    heading errors decay at min(lambda_min(C^theta), min c^omega_i); with c^omega below lambda_min(C^theta)
+    a run shows c^omega. The text says what c^vx, c^vv, c^omega add."""
+    d = triangle_dict("dynamic", duration=40.0)
+    for r, w in zip(d["robots"], (0.45, 0.6, 0.5), strict=True):
+        r["gains"]["c_omega"] = w
+    sc = scenario_from_dict(d, "t")
+    rep = check(sc)
+    c = _decay(rep)
+    assert c.values["heading_rate"] == 0.45
+    assert _by_name(rep)["C^theta positive definite"].values["min_eigenvalue"] > 0.45
+    assert "c^vx, c^vv add the damping" in c.detail and "c^omega adds the heading mode" in c.detail
+    r = vsform.simulate(sc)
+    theta = np.linalg.norm(np.asarray(r.error)[..., 2], axis=1)
+    assert _tail_rate(np.asarray(r.t), theta, 1e-2, 1e-6) == pytest.approx(0.45, rel=0.02)
+
+
+def test_estimate_is_finite_positive_and_informational_when_the_conditions_hold():
+    for case in paper.CASES:
+        rep = check(paper.scenario(case))
+        c = _decay(rep)
+        v = c.values
+        assert rep.ok and c.informational and c.holds, c.detail
+        assert 0 < v["rate"] <= v["heading_rate"] and v["rate"] <= v["position_rate"] <= v["liouville_limit"]
+        assert v["rate"] == v["rate_upper"] and math.isfinite(v["rate"])
+        assert v["time_to_5_percent"] == pytest.approx(math.log(20.0) / v["rate"])
+        assert v["time_to_1_percent"] == pytest.approx(math.log(100.0) / v["rate"])
+        assert v["index_rate"] == 2 * v["rate"] and v["method"] == "correlation"
+        assert "an estimate, not a bound" in c.detail and f"{v['time_to_1_percent']:.3g} s" in c.detail
+        assert rep.to_dict()["conditions"][[x.name for x in rep.conditions].index(DECAY_NAME)]["informational"]
+
+
+def test_position_estimate_on_the_paper_triangle():
+    """Figure 7's run: the position errors' tail decays at the estimate within 15 % (0.0175 estimated,
+    0.0187 measured on the first 200 s); the dynamic law's extra damping c^vx/c^vv slows it (0.0148)."""
+    rates = {}
+    for case in ("kinematic-connected", "dynamic-connected"):
+        sc = paper.scenario(case)
+        est = _decay(check(sc)).values["rate"]
+        r = vsform.simulate(sc)
+        t = np.asarray(r.t)
+        e = np.asarray(r.error)[t < 199.0]
+        pos = np.sqrt((e[..., 0] ** 2 + e[..., 1] ** 2).sum(axis=1))
+        measured = _tail_rate(t[t < 199.0], pos, 0.1, 1e-3)
+        assert est == pytest.approx(measured, rel=0.15), case
+        rates[case] = est
+    assert rates["dynamic-connected"] < rates["kinematic-connected"]
+
+
+def test_slow_position_rate_against_the_scalar_closed_form():
+    """One robot, constant omega_d = w: (22) is x' = -a x + w b y, y' = -w x, whose slow root is
+    (a - sqrt(a^2 - 4 b w^2)) / 2 -> b w^2 / a as w -> 0; the slow model gives b w^2 / a."""
+    a, b, w = 4.0, 3.0, 0.2
+    K, B = sps.csr_matrix([[a]]), sps.csr_matrix([[b]])
+    lam, hi, method = slow_position_rate(K, B, np.array([w * w]), np.array([[w * w]]), b, True)
+    root = (a - math.sqrt(a * a - 4 * b * w * w)) / 2
+    assert lam == hi == pytest.approx(b * w * w / a, rel=1e-12) and method == "correlation"
+    assert lam == pytest.approx(root, rel=0.02)
+
+
+def test_in_phase_rate_is_bracketed_and_equals_the_correlation_one_for_one_omega():
+    """Robots that all see the same omega_d(t): G = r r^T, so the full correlation and the in-phase pencil
+    agree; the O(N + E) bracket contains the value."""
+    rng = np.random.default_rng(3)
+    for n in (2, 5, 9):
+        pairs = [(i, i + 1) for i in range(n - 1)] + [(0, n - 1)] * (n > 2)
+        g = Graph.from_edges(n, pairs, rng.uniform(0.2, 2.0, len(pairs)), rng.uniform(0.2, 2.0, len(pairs)), 1.0)
+        cx, cy = rng.uniform(0.5, 3.0, n), rng.uniform(0.5, 3.0, n)
+        K, B = g.gain_matrix(cx, "x"), sps.identity(n) + g.gain_matrix(cy, "y")
+        r = rng.uniform(0.1, 0.5, n)
+        b_lower = eigenvalue_bounds(1.0 + cy, g.edges, g.ct_y).lower
+        full = slow_position_rate(K, B, r * r, np.outer(r, r), b_lower, True)[0]
+        phase = slow_position_rate(K, B, r * r, None, b_lower, True)
+        lo, hi, method = slow_position_rate(K, B, r * r, None, b_lower, False)
+        assert phase[0] == pytest.approx(full, rel=1e-10) and phase[2] == "in phase"
+        assert method == "in phase, bounds" and 0 < lo <= full * (1 + 1e-12) and full <= hi * (1 + 1e-12)
+
+
+def test_estimate_at_scale_is_a_bracket():
+    """N = 10^5 (the default: no exact eigenvalues): the heading rate is exact (equal gains: the certified
+    bound is the eigenvalue), the position rate a bracket of the in-phase slow model; no dense N x N."""
+    n = 100_000
+    t = output_grid(10.0, 0.1)
+    c = _decay(check_system(_ring(n), t))
+    v = c.values
+    assert c.holds and v["method"] == "in phase, bounds" and v["heading_rate"] == 2.0
+    assert 0 < v["position_rate"] <= v["position_rate_upper"] < math.inf and "bracketed" in c.detail
+    small = _decay(check_system(_ring(300), t)).values  # the same omega for every robot: N-independent
+    assert small["method"] == "correlation"
+    assert v["position_rate"] <= small["position_rate"] * (1 + 1e-9) <= v["position_rate_upper"] * (1 + 1e-9)
+
+
+def test_no_estimate_where_a_condition_is_violated():
+    d = triangle_dict("kinematic", duration=10.0)
+    d["robots"][1]["gains"]["c_theta"] = -3.0
+    rep = check(scenario_from_dict(d, "t"))
+    c = _decay(rep)
+    assert not rep.ok and c.informational and not c.holds and c.values["rate"] is None
+    assert c not in rep.violated and "not estimated" in c.detail and "heading errors grow" in c.detail
+    d = triangle_dict("kinematic", duration=10.0)
+    d["reference"] = {"type": "path", "x": "2*t", "y": "0.5*t"}  # straight line: not PE, no decay implied
+    c = _decay(check(scenario_from_dict(d, "t")))
+    assert not c.holds and "persistently exciting" in c.detail

@@ -50,7 +50,8 @@ numbers and verdicts of findings.json, experiment-epuck/experiment.json and mism
 
 Formats changed since the recording (issue 12), read here so that the same numbers are compared:
 summary.json gained the run's outcome (:data:`SUMMARY_ADDED`, left out of the comparison) and its check
-report a few numbers (:data:`CHECK_VALUES_ADDED`, likewise);
+report a few numbers (:data:`CHECK_VALUES_ADDED`, likewise) and informational conditions
+(:data:`CHECK_CONDITIONS_ADDED`, left out of the verdicts and of summary.json's check report);
 findings.json became an object (:func:`findings_as_recorded` reads it back as the recording's list); the
 CSV files write their floats as the shortest round-trip decimal (``0.1``, not ``0.10000000000000001``),
 which ``numpy.loadtxt`` reads back to the same float64 as before.
@@ -100,15 +101,23 @@ SUMMARY_ADDED = ("outcome", "complete", "exit_code", "problems", "divergence", "
 CHECK_VALUES_ADDED = ("lower_bound", "upper_bound", "exact", "log_mu", "log_mu_inside", "log_prod_at_end",
                       "n_robots")
 
+# Informational conditions (they change no verdict) that the check report gained after the recording, by
+# name (issue 12: the expected decay rate, vsform.core.conditions.DECAY_NAME). They are left out of the
+# recorded verdicts (check_verdicts) and of summary.json's check report, so the list of conditions compared
+# is the recording's.
+CHECK_CONDITIONS_ADDED = ("expected decay rate (estimate)",)
+
 
 def summary_as_recorded(summary: dict[str, Any]) -> dict[str, Any]:
     """summary.json in the layout of the recording: without the keys added after it (:data:`SUMMARY_ADDED`,
-    and :data:`CHECK_VALUES_ADDED` in the check report's conditions)."""
+    the conditions :data:`CHECK_CONDITIONS_ADDED` and :data:`CHECK_VALUES_ADDED` in the check report's conditions)."""
     out = {k: v for k, v in summary.items() if k not in SUMMARY_ADDED}
     check = out.get("check")
     if isinstance(check, dict) and isinstance(check.get("conditions"), list):
         conditions = []
         for c in check["conditions"]:
+            if isinstance(c, dict) and c.get("name") in CHECK_CONDITIONS_ADDED:
+                continue
             if isinstance(c, dict) and isinstance(c.get("values"), dict):
                 c = {**c, "values": {k: v for k, v in c["values"].items() if k not in CHECK_VALUES_ADDED}}
             conditions.append(c)
@@ -245,7 +254,8 @@ def leaves(obj: Any, prefix: str = "") -> tuple[dict[str, Any], dict[str, bool]]
 
 
 def check_verdicts(report: Any) -> dict[str, Any]:
-    return {"ok": bool(report.ok), "conditions": [[c.name, bool(c.holds)] for c in report.conditions]}
+    return {"ok": bool(report.ok), "conditions": [[c.name, bool(c.holds)] for c in report.conditions
+                                                  if c.name not in CHECK_CONDITIONS_ADDED]}
 
 
 def run_scenario(rel: str, overrides: list[str], workdir: Path) -> dict[str, Any]:

@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 from scipy.ndimage import maximum_filter1d
@@ -52,6 +53,10 @@ EXACT_EIGENVALUE_MAX_N = 2000
 SAMPLE_BLOCK = 1 << 15
 """Robot-samples (time samples x robots) of the desired motion evaluated at once: bounds the memory
 (each temporary is 256 KiB, so the blocks stay in cache: 2^15 to 2^16 measured fastest, 2^18 1.4 x slower)."""
+
+DECAY_DENSE_MAX_N = 500
+"""Up to this many robots the decay estimate uses the full correlations <omega_di omega_dj> over the run
+(dense N x N, O(N^2 n_t + N^3)); beyond, the robots' turn rates are taken as in phase (sparse, O(N + E))."""
 
 _PE_FRACTION = 0.9  # the estimate of T is the shortest window whose mu reaches this fraction of the best
 
@@ -316,6 +321,8 @@ class _DesiredNumbers:
     max_omega: float  # max_i,t |omega_di| [rad/s]
     max_domega: float  # max_i,t |d omega_di/dt| [rad/s^2]
     log_prod: np.ndarray  # (n_t,) sum_i log |omega_di(t_k)|
+    mean_sq_omega: np.ndarray  # (N,) the mean over the samples of omega_di^2 [rad^2/s^2]
+    omega_gram: np.ndarray | None  # (N, N) the mean of omega_di omega_dj, for N <= DECAY_DENSE_MAX_N, else None
 
 
 def _blocks(n_t: int, n: int, size: int = SAMPLE_BLOCK) -> Iterator[tuple[slice, list[slice]]]:
@@ -354,6 +361,8 @@ def _desired_numbers(formation: Formation, t: np.ndarray, progress: Callable[[in
     v_min, v_arg, v_max = math.inf, (0, 0), -math.inf
     m_w = m_dw = 0.0
     log_prod = np.zeros(n_t)
+    sq = np.zeros(n)
+    gram = np.zeros((n, n)) if n <= DECAY_DENSE_MAX_N else None
     for ts, robots in _blocks(n_t, n, block):
         tk = t[ts]
         ref = formation.reference.sample(tk)
@@ -401,9 +410,188 @@ def _desired_numbers(formation: Formation, t: np.ndarray, progress: Callable[[in
             m_w = max(m_w, float(np.abs(omega).max()))
             m_dw = max(m_dw, float(np.abs(domega).max()))
             log_prod[ts] += log_product(omega)
+            sq[rs] += np.einsum("ki,ki->i", omega, omega)
+            if gram is not None:
+                if rs.start == 0 and rs.stop == n:
+                    gram += omega.T @ omega
+                else:  # the robots split over slices (a block smaller than N): no cross terms here
+                    gram = None
         if progress is not None:
             progress(ts.stop, n_t)
-    return _DesiredNumbers(v_min, v_arg, v_max, m_p, m_dp, m_w, m_dw, log_prod)
+    scale = 1.0 / max(n_t, 1)
+    return _DesiredNumbers(v_min, v_arg, v_max, m_p, m_dp, m_w, m_dw, log_prod, sq * scale,
+                           None if gram is None else gram * scale)
+
+
+# ----------------------------------------------------------------------------------------------------
+# What to expect: the slowest error decay rate, an estimate (issue 12)
+# ----------------------------------------------------------------------------------------------------
+
+DECAY_NAME = "expected decay rate (estimate)"
+"""The name of the informational condition that says how fast the errors are expected to decay."""
+
+_PENCIL_TOL = 1e-4  # ARPACK's residual tolerance for the in-phase pencil: its eigenvalue to about 1e-5 (an
+# estimate, 3 digits shown); 1e-6 costs 15 x more on a ring of 2000 robots, whose lowest eigenvalues cluster
+_SLOW_MODEL_FRACTION = 0.25  # the slow model is trusted while its rate is below this fraction of lambda_min(C^x)
+
+
+def slow_position_rate(K: sps.spmatrix, B: sps.spmatrix, mean_sq_omega: np.ndarray, gram: np.ndarray | None,
+                       b_lower: float, exact: bool) -> tuple[float, float, str]:
+    """Decay rate of the position errors' slow mode in the averaged slow model of the linear loop (22).
+
+    With Theta_e = 0 the closed loop (17) is the linear time-varying system (22), X' = -K X + Omega_d B Y,
+    Y' = -Omega_d X, with K = C^x and B = I + C^y (the dynamic law (38): K = C^x + C^vv^-1 C^vx, see
+    :func:`expected_decay`). Where the position errors decay slowly next to K, X follows its
+    quasi-steady value K^-1 Omega_d B Y (singular perturbation: Khalil, *Nonlinear Systems*, 3rd ed., 2002,
+    Ch. 11) and Y' = -Omega_d K^-1 Omega_d B Y; averaged over the run (ibid., Ch. 10),
+    Y' = -(G o K^-1) B Y with G_ij = <omega_di omega_dj> (``o``: the entrywise product). Its slowest rate is
+    lambda_min(L^T (G o K^-1) L), B = L L^T (the same spectrum, made symmetric).
+
+    Parameters
+    ----------
+    K, B : the (N, N) sparse matrices above, symmetric positive definite
+    mean_sq_omega : (N,) <omega_di^2> over the run [rad^2/s^2]
+    gram : (N, N) <omega_di omega_dj>, or None: the turn rates are then taken as in phase, G = r r^T with
+        r_i = sqrt(<omega_di^2>), and the rate is lambda_min of the sparse pencil (R B R, K), R = diag(r)
+    b_lower : a certified lower bound on lambda_min(B)
+    exact : with ``gram`` None, solve the pencil (dense up to :data:`DECAY_DENSE_MAX_N` robots, else sparse
+        shift-invert Lanczos, to about 1e-5 relative); else bound it in O(N + E)
+
+    Returns
+    -------
+    (lower, upper, method) : the rate [1/s], lower == upper when computed; ``method`` is "correlation"
+        (the full G), "in phase" (G = r r^T, solved) or "in phase, bounds" (G = r r^T, bracketed:
+        lambda_min(R B R) / lambda_max(K) below, Rayleigh quotients of the all-ones and unit vectors above)
+    """
+    n = K.shape[0]
+    if gram is not None:
+        Kd = K.toarray()
+        k_inv = sla.cho_solve(sla.cho_factor(Kd), np.eye(n))
+        L = np.linalg.cholesky(B.toarray())
+        M = L.T @ (gram * k_inv) @ L
+        lam = float(np.linalg.eigvalsh(0.5 * (M + M.T))[0])
+        return lam, lam, "correlation"
+    r = np.sqrt(np.asarray(mean_sq_omega, dtype=float))
+    R = sps.diags(r)
+    A = sps.csc_matrix(R @ B @ R)
+    K = sps.csc_matrix(K, dtype=float)
+    kd = K.diagonal()
+    k_max = float((kd + np.asarray(abs(K).sum(axis=1)).ravel() - np.abs(kd)).max())  # Gershgorin, above
+    lower = max(0.0, float(r.min()) ** 2 * b_lower / k_max)
+    upper = min(float(r @ (B @ r)) / float(K.sum()), float((r * r * B.diagonal() / kd).min()))
+    upper = max(lower, upper)
+    if exact:
+        if n <= DECAY_DENSE_MAX_N:
+            lam = float(sla.eigh(A.toarray(), K.toarray(), eigvals_only=True, subset_by_index=[0, 0])[0])
+            return lam, lam, "in phase"
+        try:
+            sigma = lower - (upper - lower) - 1e-12 * max(1.0, upper)
+            lam = float(spla.eigsh(A, k=1, M=K, sigma=sigma, which="LM", tol=_PENCIL_TOL,
+                                   return_eigenvectors=False)[0])
+        except spla.ArpackError:
+            pass
+        else:
+            return lam, lam, "in phase"
+    return lower, upper, "in phase, bounds"
+
+
+def _rate_text(lo: float, hi: float) -> str:
+    return f"{lo:.3g} 1/s" if lo == hi else f"in [{lo:.3g}, {hi:.3g}] 1/s"
+
+
+def _time_text(rate: float, factor: float) -> str:
+    return f"{math.log(factor) / rate:.3g} s" if rate > 0 and math.isfinite(rate) else "never"
+
+
+def expected_decay(system: System, conds: Sequence[Condition], desired: _DesiredNumbers,
+                   exact_eigenvalues: bool | None = None) -> Condition:
+    """The informational condition :data:`DECAY_NAME`: how fast the errors are expected to decay.
+
+    * Heading errors: Theta_e' = -C^theta Theta_e exactly under law (16) ((17), (26)), so their slowest rate
+      is lambda_min(C^theta), taken from the condition "C^theta positive definite" (its certified bracket
+      where the exact value was not computed). The dynamic law adds Omega_e' = -C^omega Omega_e, which
+      drives Theta_e' = -C^theta Theta_e - Omega_e ((41), block triangular): min(lambda_min(C^theta), min c^omega_i).
+    * Position errors: :func:`slow_position_rate` of the averaged slow model of (22), with K = C^x (kinematic)
+      or C^x + diag(c^vx_i / c^vv_i) (dynamic: V_e' = C^vx X_e - C^vv V_e of (38) at its quasi-steady value),
+      capped by the Liouville limit -tr(A)/n of the linear loop z' = A(t) z (det Phi(t) = exp(t tr A), so the
+      largest singular value of its transition matrix decays no faster than exp(t tr(A)/n)): tr(C^x)/(2N)
+      for (22), (tr C^x + sum c^vv_i)/(3N) for (38).
+    * The slowest rate is the smaller of the two (the position errors are driven by the heading errors in
+      the cascade (17)); I(t) (43), quadratic in the position errors, decays at about twice it.
+
+    An estimate, not a bound: the paper proves exponential stability (Theorem 2.3 through the observability
+    Gramian, the cascade Theorem 2.4) without a rate. Not evaluated (holds False) where a condition of the
+    theorem is violated.
+    """
+    by = {c.name: c for c in conds}
+    n = system.n_robots
+    dynamic = system.law == "dynamic"
+    violated = [c.name for c in conds if not c.holds and not c.informational]
+    th = by["C^theta positive definite"].values
+    if th.get("min_eigenvalue") is not None:
+        h_lo = h_hi = float(th["min_eigenvalue"])
+    else:
+        h_lo, h_hi = float(th["lower_bound"]), float(th["upper_bound"])
+    if violated:
+        growth = ""
+        if th.get("min_eigenvalue") is not None and h_lo < 0:
+            growth = (f"; the heading errors grow as exp({-h_lo:.3g} t) (Theta_e' = -C^theta Theta_e, exactly, with "
+                      f"lambda_min(C^theta) = {h_lo:.3g})")
+        return Condition(DECAY_NAME, False,
+                         f"not estimated: no decay is implied while a condition is violated ({'; '.join(violated)})"
+                         + growth, {"rate": None, "heading_rate": h_lo if th.get("min_eigenvalue") is not None
+                                    else None}, informational=True)
+    B = sps.identity(n, format="csr") + system.matrices.C_y
+    K = sps.csr_matrix(system.matrices.C_x, dtype=float)
+    trace, states = float(K.diagonal().sum()), 2 * n
+    extra = ""
+    if dynamic:
+        dg = system.dynamic_gains
+        h_lo, h_hi = min(h_lo, float(dg.c_omega.min())), min(h_hi, float(dg.c_omega.min()))
+        damping = dg.c_vx / dg.c_vv
+        K = K + sps.diags(damping)
+        trace, states = trace + float(dg.c_vv.sum()), 3 * n
+        extra = (f" Dynamic law (36): c^omega adds the heading mode min c^omega_i = {dg.c_omega.min():.3g} 1/s "
+                 f"(Omega_e' = -C^omega Omega_e); c^vx, c^vv add the damping c^vx_i/c^vv_i (up to "
+                 f"{damping.max():.3g} 1/s) to C^x (V_e near (C^vv)^-1 C^vx X_e in (38)), which slows the slow mode, "
+                 f"and velocity-error modes near c^vv_i (min {dg.c_vv.min():.3g} 1/s).")
+    b_lower = float(by["I + C^y positive definite"].values["lower_bound"])
+    exact = exact_eigenvalues if exact_eigenvalues is not None else n <= EXACT_EIGENVALUE_MAX_N
+    p_lo, p_hi, method = slow_position_rate(K, B, desired.mean_sq_omega, desired.omega_gram, b_lower, exact)
+    cap = trace / states
+    p_lo, p_hi = min(p_lo, cap), min(p_hi, cap)
+    lo, hi = min(h_lo, p_lo), min(h_hi, p_hi)
+    rms = np.sqrt(desired.mean_sq_omega)
+    cx = by["C^x positive definite"].values
+    cx_min = float(cx["min_eigenvalue"] if cx.get("min_eigenvalue") is not None else cx["lower_bound"])
+    k_text = "K = C^x" if not dynamic else "K = C^x + diag(c^vx_i/c^vv_i)"
+    average = "<Omega_d K^-1 Omega_d>" if method == "correlation" else (
+        "R K^-1 R, R = diag(rms omega_di) (the turn rates taken as in phase)")
+    cap_text = "tr(C^x)/(2N)" if not dynamic else "(tr C^x + sum c^vv_i)/(3N)"
+    warn = ""
+    if p_hi > _SLOW_MODEL_FRACTION * cx_min:
+        warn = (f" Here the position rate is not well below lambda_min(C^x) = {cx_min:.3g} 1/s, as the slow model "
+                "assumes: expect oscillating errors; the estimate is less reliable there (often too fast).")
+    bound_note = "" if lo == hi else "; bracketed (exact eigenvalues not computed), the times from the lower end"
+    spread = f"{rms.min():.3g}" + (f"-{rms.max():.3g}" if f"{rms.max():.3g}" != f"{rms.min():.3g}" else "")
+    detail = (
+        f"slowest rate {_rate_text(lo, hi)} (an estimate, not a bound{bound_note}): errors at 5 % after "
+        f"{_time_text(lo, 20.0)}, at 1 % after {_time_text(lo, 100.0)}; I(t) (43), quadratic in them, at 1 % after "
+        f"{_time_text(2.0 * lo, 100.0)}; counted after the initial transient. "
+        f"Heading errors: {_rate_text(h_lo, h_hi)} (exact: Theta_e' = -C^theta Theta_e, (17): lambda_min(C^theta)"
+        + ("; (41): min c^omega_i" if dynamic else "") + "). "
+        f"Position errors: {_rate_text(p_lo, p_hi)}, the slow mode of (22) (the loop once Theta_e = 0) averaged over "
+        f"the run: lambda_min of (I + C^y)^(1/2) {average} (I + C^y)^(1/2), {k_text}, rms omega_di {spread} rad/s; "
+        f"at most {cap_text} = {cap:.3g} 1/s (Liouville's formula: det Phi = exp(-t tr), so the "
+        "slowest mode decays no faster than the mean). Not for sampled, delayed, saturated or mismatched "
+        "loops (docs/notation.md)." + warn + extra
+    )
+    values = {"rate": lo, "rate_upper": hi, "heading_rate": h_lo, "heading_rate_upper": h_hi,
+              "position_rate": p_lo, "position_rate_upper": p_hi, "liouville_limit": cap, "method": method,
+              "time_to_5_percent": math.log(20.0) / lo if lo > 0 else None,
+              "time_to_1_percent": math.log(100.0) / lo if lo > 0 else None,
+              "index_rate": 2.0 * lo, "omega_rms_min": float(rms.min()), "omega_rms_max": float(rms.max())}
+    return Condition(DECAY_NAME, bool(lo > 0 and math.isfinite(lo)), detail, values, informational=True)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -545,6 +733,7 @@ def check_system(system: System, t: np.ndarray, notes: Sequence[Condition] = (),
         dg = system.dynamic_gains
         conds += [_sign_condition("c^vx_i > 0", dg.c_vx), _sign_condition("c^vv_i > 0", dg.c_vv),
                   _sign_condition("c^omega_i > 0", dg.c_omega)]
+    conds.append(expected_decay(system, conds, desired, exact_eigenvalues))
     conds += list(notes)
     conn = _connected(graph)
     conds.append(Condition("graph connected", conn,

@@ -1,6 +1,11 @@
 """The run metrics, on arrays: the formation index (43), position errors, peaks, window means, integrals,
 decay rates and recovery times.
 
+The pairwise ones -- (43) (:func:`formation_index_of`), the index over the graph's edges
+(:func:`edge_formation_index_of`, not (43): for very large N) and the closest pair
+(:func:`closest_pair_of`) -- work in bounded memory, in chunks of pairs and samples (compiled when the
+extra ``[fast]`` is installed), with the numbers of the one-shot formulas bit for bit; docs/performance.md.
+
 Every number that the cli (``summary.json``), the report, the sweep's table and the Section-5 experiment
 write is computed by these functions; they take sample times ``t`` (n_t,) [s] and signals on them, never a
 :class:`~vsform.result.Result` (:mod:`vsform.result` applies them to one: ``formation_index(result)``...).
@@ -68,22 +73,23 @@ class _Pairs:
 
 
 def _distance(x: np.ndarray, y: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """||(x, y)_i - (x, y)_j|| along the first axis of the (N, ...) coordinates, (m, ...); the arithmetic of
+    """||(x, y)_i - (x, y)_j|| along the last axis of the (..., N) coordinates, (..., m); the arithmetic of
     ``np.linalg.norm(..., axis=-1)`` on two components: sqrt(dx*dx + dy*dy)."""
-    dx = x[i] - x[j]
-    dy = y[i] - y[j]
+    dx = np.take(x, i, axis=-1)
+    dx -= np.take(x, j, axis=-1)
+    dy = np.take(y, i, axis=-1)
+    dy -= np.take(y, j, axis=-1)
     np.multiply(dx, dx, out=dx)
     np.multiply(dy, dy, out=dy)
     np.add(dx, dy, out=dx)
     return np.sqrt(dx, out=dx)
 
 
-def _squares(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray, i: np.ndarray, j: np.ndarray,
-             dp: np.ndarray | None) -> np.ndarray:
-    """(m, T) (||r_i - r_j|| - ||p_i - p_j||)^2 of the pairs (i, j) at T samples; x, y, px, py (N, T), or
-    dp (m, 1) when the places are constant."""
+def _squares(x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray, i: np.ndarray, j: np.ndarray
+             ) -> np.ndarray:
+    """(..., m) (||r_i - r_j|| - ||p_i - p_j||)^2 of the pairs (i, j); x, y (..., N), px, py (..., N) or (N,)."""
     d = _distance(x, y, i, j)
-    d -= _distance(px, py, i, j) if dp is None else dp
+    d -= _distance(px, py, i, j)
     return np.multiply(d, d, out=d)
 
 
@@ -105,7 +111,7 @@ def _sums_one_sample(xy: np.ndarray, pxy: np.ndarray, pairs: _Pairs, chunk: int)
             return node(a, h) + node(a + h, m - h)
         i, j = pairs.slice(a, a + m)
         px, py = (pxy[:, 0], pxy[:, 1]) if constant else (pxy[0, :, 0], pxy[0, :, 1])
-        v = _squares(xy[0, :, 0], xy[0, :, 1], px, py, i, j, None)
+        v = _squares(xy[0, :, 0], xy[0, :, 1], px, py, i, j)
         return float(np.sum(v[None], axis=1)[0])
 
     return node(0, pairs.count)
@@ -113,7 +119,8 @@ def _sums_one_sample(xy: np.ndarray, pxy: np.ndarray, pairs: _Pairs, chunk: int)
 
 def _sums_numpy(xy: np.ndarray, pxy: np.ndarray, pairs: _Pairs, chunk: int) -> np.ndarray:
     """Running sums over the pairs, sample by sample (n_t >= 2), in chunks of at most ``chunk`` values:
-    the sum so far is the first row of each chunk, which ``np.add.accumulate`` carries down its pairs."""
+    the sum so far is the first column of each chunk, which ``np.add.accumulate`` (sequential by its
+    definition) carries along the chunk's pairs."""
     n_t, n = xy.shape[:2]
     constant = pxy.ndim == 2
     rows = min(n_t, max(1, min(256, chunk // (4 * n))))
@@ -121,18 +128,16 @@ def _sums_numpy(xy: np.ndarray, pxy: np.ndarray, pairs: _Pairs, chunk: int) -> n
     out = np.empty(n_t)
     for t0 in range(0, n_t, rows):
         t1 = min(n_t, t0 + rows)
-        x, y = (np.ascontiguousarray(xy[t0:t1, :, c].T) for c in (0, 1))  # (N, T): gathers come out pair-major
-        px, py = ((pxy[:, 0], pxy[:, 1]) if constant
-                  else tuple(np.ascontiguousarray(pxy[t0:t1, :, c].T) for c in (0, 1)))
+        x, y = (np.ascontiguousarray(xy[t0:t1, :, c]) for c in (0, 1))  # (T, N)
+        px, py = (pxy[:, 0], pxy[:, 1]) if constant else (np.ascontiguousarray(pxy[t0:t1, :, c]) for c in (0, 1))
         total = np.zeros(t1 - t0)
         for a in range(0, pairs.count, m_most):
             i, j = pairs.slice(a, min(pairs.count, a + m_most))
-            dp = _distance(px, py, i, j)[:, None] if constant else None
-            buf = np.empty((len(i) + 1, t1 - t0))
-            buf[0] = total
-            buf[1:] = _squares(x, y, px, py, i, j, dp)
-            np.add.accumulate(buf, axis=0, out=buf)  # a running sum, row after row: the order of the pairs
-            total = buf[-1].copy()
+            buf = np.empty((t1 - t0, len(i) + 1))
+            buf[:, 0] = total
+            buf[:, 1:] = _squares(x, y, px, py, i, j)
+            np.add.accumulate(buf, axis=1, out=buf)  # a running sum along the row: the order of the pairs
+            total = buf[:, -1].copy()
         out[t0:t1] = total
     return out
 
@@ -200,13 +205,13 @@ def _compiled() -> object | None:
     return _KERNELS["pairs"]
 
 
-def _blocks(a: np.ndarray, nb: int) -> np.ndarray:
-    """(T, N) samples as (nb, N, _BLOCK) contiguous blocks (the last padded with its last sample)."""
+def _blocks(a: np.ndarray, nb: int, width: int) -> np.ndarray:
+    """(T, N) samples as (nb, N, width) contiguous blocks (the last padded with its last sample)."""
     t = a.shape[0]
-    pad = nb * _BLOCK - t
+    pad = nb * width - t
     if pad:
         a = np.concatenate([a, np.repeat(a[-1:], pad, axis=0)])
-    return np.ascontiguousarray(a.reshape(nb, _BLOCK, a.shape[1]).transpose(0, 2, 1))
+    return np.ascontiguousarray(a.reshape(nb, width, a.shape[1]).transpose(0, 2, 1))
 
 
 def _sums_compiled(kernel: object, xy: np.ndarray, pxy: np.ndarray, pairs: _Pairs, chunk: int) -> np.ndarray:
@@ -214,19 +219,20 @@ def _sums_compiled(kernel: object, xy: np.ndarray, pxy: np.ndarray, pairs: _Pair
     the coordinates (the pairs are not materialised at all)."""
     n_t, n = xy.shape[:2]
     constant = pxy.ndim == 2
-    nb_most = max(1, chunk // (_BLOCK * n * (2 if constant else 4)))
+    width = min(_BLOCK, n_t)  # no lanes wasted on padding when there are few samples
+    nb_most = max(1, chunk // (width * n * (2 if constant else 4)))
     edges = pairs.edges if pairs.edges is not None else np.zeros((0, 2), np.int64)
     out = np.empty(n_t)
-    step = nb_most * _BLOCK
+    step = nb_most * width
     for t0 in range(0, n_t, step):
         t1 = min(n_t, t0 + step)
-        nb = -(-(t1 - t0) // _BLOCK)
-        x, y = _blocks(xy[t0:t1, :, 0], nb), _blocks(xy[t0:t1, :, 1], nb)
+        nb = -(-(t1 - t0) // width)
+        x, y = _blocks(xy[t0:t1, :, 0], nb, width), _blocks(xy[t0:t1, :, 1], nb, width)
         if constant:
             px, py = pxy[None, :, 0:1].copy(), pxy[None, :, 1:2].copy()
         else:
-            px, py = _blocks(pxy[t0:t1, :, 0], nb), _blocks(pxy[t0:t1, :, 1], nb)
-        acc = np.zeros((nb, _BLOCK))
+            px, py = _blocks(pxy[t0:t1, :, 0], nb, width), _blocks(pxy[t0:t1, :, 1], nb, width)
+        acc = np.zeros((nb, width))
         kernel(x, y, px, py, edges, acc)  # type: ignore[operator]
         out[t0:t1] = acc.reshape(-1)[: t1 - t0]
     return out
@@ -254,12 +260,19 @@ def _pair_sums(positions: np.ndarray, places: np.ndarray, pairs: _Pairs, chunk: 
     return _sums_compiled(kernel, positions, places, pairs, chunk)
 
 
-def _operands(positions: np.ndarray, places: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """positions (n_t, N, 2); places (N, 2) when constant, else (n_t, N, 2) (broadcast if need be)."""
+def _operands(positions: np.ndarray, places: np.ndarray, chunk: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """positions (n_t, N, 2); places (N, 2) when constant (also when given at every sample but the same at
+    each: a Result's places of a fixed shape, whose distances are then computed once), else (n_t, N, 2)."""
     positions = np.asarray(positions)
     places = np.asarray(places)
     if places.shape != positions.shape and places.shape != positions.shape[1:]:
         places = np.broadcast_to(places, positions.shape)
+    if places.ndim == 3 and places.shape[0] > 1:
+        rows = max(1, (chunk or INDEX_CHUNK) // max(1, places[0].size))
+        first = places[:1]
+        if all(np.array_equal(places[t:t + rows], np.broadcast_to(first, places[t:t + rows].shape))
+               for t in range(0, places.shape[0], rows)):
+            places = places[0]
     return positions, places
 
 
@@ -287,11 +300,16 @@ def formation_index_of(positions: np.ndarray, places: np.ndarray, *, chunk: int 
     -------
     (n_t,) I(t) [m^2]; zeros for fewer than two robots.
     """
-    positions, places = _operands(positions, places)
+    positions, places = _operands(positions, places, chunk)
     n = positions.shape[1]
     if n < 2:
         return np.zeros(positions.shape[0])
     return 2.0 * _pair_sums(positions, places, _Pairs(n), chunk, compiled)
+
+
+EDGE_INDEX_FROM = 1000
+"""From this many robots the run's summary reports the edge index (:func:`edge_formation_index_of`) beside
+(43): (43) grows as N^2 in time (about 5e7 pairs at N = 10^4), the edge index as the graph's edges."""
 
 
 def graph_pairs(edges: np.ndarray, n: int) -> np.ndarray:
@@ -326,18 +344,58 @@ def edge_formation_index_of(positions: np.ndarray, places: np.ndarray, edges: np
     -------
     (n_t,) I_E(t) [m^2]; zeros without edges.
     """
-    positions, places = _operands(positions, places)
+    positions, places = _operands(positions, places, chunk)
     pairs = _Pairs(positions.shape[1], graph_pairs(edges, positions.shape[1]))
     return 2.0 * _pair_sums(positions, places, pairs, chunk, compiled)
 
 
-INDEX_NS = {"compiled": 1.0, "numpy": 12.0}
-"""Measured cost of (43) per pair and sample [ns] on this project's machine (docs/performance.md)."""
+def closest_pair_of(positions: np.ndarray, *, chunk: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The least distance between two robots at each sample and the pair at that distance, in bounded
+    memory (chunks of at most ``chunk`` (sample, pair) values, default :data:`INDEX_CHUNK`).
+
+    The distances are those of ``np.linalg.norm(r[:, i] - r[:, j], axis=-1)`` over ``np.triu_indices``
+    and the pair is the first at the minimum in that order (``np.argmin``'s), so the result equals the
+    one-shot ``min``/``argmin`` exactly -- for the minimum distance of a run, the closest approach.
+
+    Parameters
+    ----------
+    positions : (n_t, N, 2) robot positions [m]
+
+    Returns
+    -------
+    distance (n_t,) [m] (inf for fewer than two robots); pair (n_t, 2) 0-based robot indices (-1 then).
+    """
+    positions = np.asarray(positions)
+    n_t, n = positions.shape[:2]
+    best = np.full(n_t, np.inf)
+    pair = np.full((n_t, 2), -1, dtype=np.int64)
+    if n < 2:
+        return best, pair
+    pairs = _Pairs(n)
+    chunk = max(16, chunk or INDEX_CHUNK)
+    rows = min(n_t, max(1, min(256, chunk // (4 * n))))
+    m_most = max(1, min(pairs.count, chunk // rows))
+    for t0 in range(0, n_t, rows):
+        t1 = min(n_t, t0 + rows)
+        x, y = (np.ascontiguousarray(positions[t0:t1, :, c]) for c in (0, 1))
+        for a in range(0, pairs.count, m_most):
+            i, j = pairs.slice(a, min(pairs.count, a + m_most))
+            d = _distance(x, y, i, j)
+            k = np.argmin(d, axis=1)
+            v = d[np.arange(t1 - t0), k]
+            better = v < best[t0:t1]  # strictly: an equal distance later in the order does not replace
+            best[t0:t1][better] = v[better]
+            pair[t0:t1][better] = np.stack([i[k], j[k]], axis=-1)[better]
+    return best, pair
+
+
+INDEX_NS = {"compiled": 4.0, "numpy": 60.0}
+"""Cost of (43) per pair and sample [ns], the upper end measured on this project's machine (2 cores, loaded;
+the compiled kernel on both): docs/performance.md."""
 
 
 def index_seconds(n_robots: int, n_t: int, compiled: bool) -> float:
-    """About how long :func:`formation_index_of` takes [s]: pair-samples times :data:`INDEX_NS` (a loaded
-    machine can take twice as long)."""
+    """About how long :func:`formation_index_of` takes [s]: pair-samples times :data:`INDEX_NS`."""
     return pair_count(n_robots) * n_t * INDEX_NS["compiled" if compiled else "numpy"] * 1e-9
 
 

@@ -17,7 +17,8 @@ bounded work space of the pairwise metrics (:data:`vsform.core.metrics.INDEX_CHU
 index (43) itself no longer grows with N^2 in memory, only in time (:func:`vsform.core.metrics.index_seconds`,
 reported in :class:`Estimate`).
 
-The shipped scenarios need a few MiB; only a machine with almost no memory left would refuse them.
+The shipped scenarios need at most 18 MiB beside :data:`BASE_BYTES` (130 MiB in all); only a machine with
+almost no memory left would refuse them.
 """
 
 from __future__ import annotations

@@ -36,14 +36,19 @@ random samples come from ``SeedSequence(seed, spawn_key=(SAMPLE_STREAM,))``.
 Output directory::
 
     sweep.json        the sweep as resolved (its fingerprint guards a restart against a changed sweep)
-    runs/<id>.json    one per finished run: its row, its overrides and seed, the run's info, wall time
+    runs/<id>.json    one per finished run: its row, its overrides and seed, the run's info, wall time,
+                      the sweep's fingerprint and the record's own checksum
     table.csv         one row per finished run, in plan order (floats with round-trip precision); ``run``
                       and ``repeat`` numbered from 1 (the run files keep 0-based plan positions)
     table.parquet     the same table (pyarrow, optional extra ``[sweep]``)
 
 Each run's file is written atomically the moment the run (or the batch it is in) ends, so an
 interrupted sweep, restarted with the same command, skips the runs already done and loses nothing; the
-table is rebuilt from the run files, so it is the same as an uninterrupted sweep's. Runs go to a local
+table is rebuilt from the run files, so it is the same as an uninterrupted sweep's. SIGINT and SIGTERM
+stop a sweep alike: the table of what finished is written and :class:`SweepInterrupted` says how much;
+the pool's workers die with the sweep, even when it is SIGKILLed. Every file of the store checks itself:
+a damaged ``sweep.json`` is rebuilt from the intact run files (a note says so; ``--force`` is not needed),
+damaged run files run again (:mod:`vsform.sweep.store`). Runs go to a local
 process pool by default, ``dask=ADDRESS`` to a dask.distributed scheduler, ``dask="local"`` to a
 LocalCluster on 127.0.0.1 (optional extra ``[cluster]``); the unit of work sent is a batch.
 
@@ -80,13 +85,17 @@ from vsform.core.metrics import recovery_time
 from vsform.sweep.execute import (
     BatchTask,
     RunTask,
+    SweepInterrupted,
     SweepOutcome,
+    SweepWarning,
+    die_with_parent,
     engine_options,
     ensemble_recorded,
     report_runs,
     run_batch,
     run_one,
     run_sweep,
+    stop_signals,
 )
 from vsform.sweep.planning import (
     BATCH_BYTES,
@@ -114,7 +123,16 @@ from vsform.sweep.spec import (
     coerce_number,
     load_sweep,
 )
-from vsform.sweep.store import fingerprint, prepare, read_records, write_record
+from vsform.sweep.store import (
+    Repair,
+    Scan,
+    fingerprint,
+    prepare,
+    read_records,
+    record_checksum,
+    scan_records,
+    write_record,
+)
 from vsform.sweep.table import (
     METRICS,
     Recorded,
@@ -138,18 +156,23 @@ __all__ = [
     "EngineSpec",
     "MetricOptions",
     "Recorded",
+    "Repair",
     "Route",
     "RunSpec",
     "RunTask",
     "Samples",
+    "Scan",
     "Sweep",
+    "SweepInterrupted",
     "SweepOutcome",
+    "SweepWarning",
     "batches",
     "check_metrics",
     "coerce_number",
     "derived_seed",
     "describe_plan",
     "describe_run",
+    "die_with_parent",
     "engine_options",
     "ensemble_recorded",
     "fingerprint",
@@ -158,6 +181,7 @@ __all__ = [
     "prepare",
     "read_records",
     "read_table_roles",
+    "record_checksum",
     "recovery_time",
     "report_runs",
     "route",
@@ -165,7 +189,9 @@ __all__ = [
     "run_metrics",
     "run_one",
     "run_sweep",
+    "scan_records",
     "scenario_of",
+    "stop_signals",
     "table_columns",
     "table_roles",
     "table_rows",

@@ -1,15 +1,29 @@
 """Running a sweep: the units of work (:class:`BatchTask`) run in a worker (:func:`run_batch`), in this
 process, a local process pool or on Dask, and :func:`run_sweep`, which plans, resumes from the store,
 runs what is left and writes the table; :func:`report_runs` simulates named runs again with their reports.
+
+Stopping. SIGINT and SIGTERM stop a sweep the same way (:func:`stop_signals`): the runs in flight are
+abandoned, the pool's workers are killed, the table of what finished is written and
+:class:`SweepInterrupted` (a ``KeyboardInterrupt``) says how many runs are done; the same command
+resumes. A SIGKILL leaves no table (nothing can run), but every finished run's file, and the workers die
+with the sweep (:func:`die_with_parent`): none is left behind, and neither is multiprocessing's resource
+tracker, which ends once the last process holding its pipe is gone.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import multiprocessing as mp
 import os
+import signal
+import sys
+import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,7 +38,7 @@ from vsform.errors import ScenarioError, SimulationError
 from vsform.sim.run import simulate
 from vsform.sweep.planning import Route, RunSpec, batches, plan, route, scenario_of
 from vsform.sweep.spec import EngineSpec, MetricOptions, load_sweep
-from vsform.sweep.store import prepare, read_records, write_record
+from vsform.sweep.store import fingerprint, prepare, scan_records, write_record
 from vsform.sweep.table import METRICS, Recorded, run_metrics, table_columns, table_rows, write_tables
 from vsform.views.report import write_report
 
@@ -65,6 +79,23 @@ class SweepOutcome:
     table_csv: Path
     table_parquet: Path | None
     rows: list[dict[str, Any]] = field(default_factory=list)
+    notes: tuple[str, ...] = ()  # what was found wrong with the store and done about it (also given to notify)
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by SIGINT or SIGTERM, after writing the table of the runs that finished. Its text
+    says which signal, how many runs are done and that the same command resumes; ``done``, ``total``,
+    ``table`` and ``signal_name`` give the same as data."""
+
+    def __init__(self, text: str, *, done: int = 0, total: int = 0, table: Path | None = None,
+                 signal_name: str = "SIGINT") -> None:
+        super().__init__(text)
+        self.done, self.total, self.table, self.signal_name = done, total, table, signal_name
+
+
+class SweepWarning(UserWarning):
+    """A note about the sweep's store (a damaged sweep.json rebuilt, damaged run files run again), issued
+    when :func:`run_sweep` is given no ``notify``."""
 
 
 def engine_options(engine: EngineSpec) -> EngineOptions:
@@ -167,15 +198,106 @@ def _serial(tasks: Sequence[BatchTask]) -> Iterator[list[dict[str, Any]]]:
         yield run_batch(task)
 
 
-def _pool(tasks: Sequence[BatchTask], workers: int) -> Iterator[list[dict[str, Any]]]:
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-        futures = [ex.submit(run_batch, t) for t in tasks]
+PR_SET_PDEATHSIG = 1
+"""prctl(2) option: the signal the kernel sends this process when the thread that created it exits."""
+
+PARENT_POLL_S = 1.0
+"""How often a worker without prctl checks that its parent is alive [s]."""
+
+
+def die_with_parent(parent: int) -> str:
+    """Make this process (a pool worker) end when ``parent`` does; returns how: ``"prctl"`` or ``"poll"``.
+
+    On Linux, ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` through ctypes: the kernel kills the worker the moment
+    its parent dies, however it died (SIGKILL included), whatever the worker is doing (a compiled kernel
+    that holds the GIL, a blocking call); then ``os.getppid()`` is checked once, for a parent that died
+    before the call. Elsewhere (no such call: macOS, Windows), or if the call fails, a daemon thread polls
+    ``os.getppid()`` every :data:`PARENT_POLL_S` and ends the process when the parent is gone -- portable,
+    but up to a second late and only while the worker lets Python threads run. The worker writes nothing
+    (its records go back to the parent, which writes them), so it can end abruptly.
+    """
+    if sys.platform.startswith("linux"):
         try:
-            for f in as_completed(futures):
-                yield f.result()
-        finally:
-            for f in futures:
-                f.cancel()
+            libc = ctypes.CDLL(None, use_errno=True)
+            ok = libc.prctl(ctypes.c_int(PR_SET_PDEATHSIG), ctypes.c_ulong(int(signal.SIGKILL)), ctypes.c_ulong(0),
+                            ctypes.c_ulong(0), ctypes.c_ulong(0)) == 0
+        except (OSError, AttributeError):
+            ok = False
+        if ok:
+            if os.getppid() != parent:  # the parent died before the call
+                os._exit(1)
+            return "prctl"
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(PARENT_POLL_S)
+
+    threading.Thread(target=watch, name="vsform-parent-watch", daemon=True).start()
+    return "poll"
+
+
+def _worker_init(parent: int) -> None:
+    """Each pool worker: die with the sweep (:func:`die_with_parent`), and leave SIGINT to it (a Ctrl-C
+    reaches the whole process group; the parent stops the sweep and kills its workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent)
+
+
+def _kill_pool(ex: ProcessPoolExecutor, futures: Sequence[Future]) -> None:
+    """Abandon a pool now: cancel what has not started, kill the workers (what they were running is lost;
+    its runs run again on a restart), and reap them."""
+    for f in futures:
+        f.cancel()
+    procs = list((getattr(ex, "_processes", None) or {}).values())  # no public handle before Python 3.14
+    for p in procs:
+        with contextlib.suppress(OSError, ValueError):
+            p.kill()
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(OSError, ValueError, AssertionError):
+            p.join(timeout=5)
+
+
+@contextlib.contextmanager
+def _sigint_ignored_by_new_workers() -> Iterator[None]:
+    """SIGINT ignored while the pool spawns its workers, which inherit the disposition through fork and
+    exec (Python then leaves it ignored): a Ctrl-C that reaches the process group while a worker is still
+    importing never prints its traceback. The parent's own handler is back once the workers are started
+    (a few milliseconds; a Ctrl-C within them is lost: press it again)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _pool(tasks: Sequence[BatchTask], workers: int) -> Iterator[list[dict[str, Any]]]:
+    ex: ProcessPoolExecutor | None = None
+    futures: list[Future] = []
+    finished = False
+    try:
+        with _sigint_ignored_by_new_workers():  # the submits spawn the workers, in this thread
+            ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                     initializer=_worker_init, initargs=(os.getpid(),))
+            futures = [ex.submit(run_batch, t) for t in tasks]
+        for f in as_completed(futures):
+            try:
+                recs = f.result()
+            except BrokenProcessPool:
+                raise SimulationError("a worker process of the sweep died (killed, or out of memory) while running; "
+                                      "the runs that finished are kept: run the same command again to resume") from None
+            yield recs
+        finished = True
+    finally:
+        if ex is not None and finished:
+            ex.shutdown(wait=True)
+        elif ex is not None:  # interrupted, an error, or the consumer stopped early: nothing may outlive the sweep
+            _kill_pool(ex, futures)
 
 
 def _dask(tasks: Sequence[BatchTask], address: str, workers: int | None) -> Iterator[list[dict[str, Any]]]:
@@ -202,6 +324,41 @@ def _dask(tasks: Sequence[BatchTask], address: str, workers: int | None) -> Iter
             cluster.close()
 
 
+@contextlib.contextmanager
+def stop_signals() -> Iterator[dict[str, str]]:
+    """Handle SIGTERM as SIGINT while a sweep runs (main thread only; the previous handlers are restored).
+
+    The first SIGINT or SIGTERM raises ``KeyboardInterrupt``, and the yielded dict's ``"signal"`` names it;
+    further ones are ignored until the block ends, so that the table of the finished runs is written
+    whole. (Without this a SIGTERM ended the sweep at once: no table, no message.)
+    """
+    how: dict[str, str] = {}
+    if threading.current_thread() is not threading.main_thread():
+        yield how
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if "signal" in how:
+            return  # already stopping: let the table be written
+        how["signal"] = signal.Signals(signum).name
+        raise KeyboardInterrupt
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield how
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def _tell(notes: Sequence[str], notify: Callable[[str], None] | None) -> None:
+    for text in notes:
+        if notify is not None:
+            notify(text)
+        else:
+            warnings.warn(text, SweepWarning, stacklevel=3)
+
+
 def run_sweep(
     path: str | Path,
     out: str | Path,
@@ -210,6 +367,7 @@ def run_sweep(
     dask: str | None = None,
     force: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    notify: Callable[[str], None] | None = None,
 ) -> SweepOutcome:
     """Run (or resume) a sweep; write its run files and tables under ``out``.
 
@@ -222,6 +380,9 @@ def run_sweep(
     dask : a dask.distributed scheduler address, or ``"local"`` for a LocalCluster on 127.0.0.1
     force : discard the runs of a different sweep found in ``out``
     progress : called as ``progress(done, total)`` after each run (after each batch of the fixed-step engine)
+    notify : called with each note about the store before any run starts -- a damaged ``sweep.json``
+        rebuilt from the intact run files, damaged run files run again (:mod:`vsform.sweep.store`); without
+        it the notes are :class:`SweepWarning` warnings. They are also ``SweepOutcome.notes``.
 
     Runs go to the simulator the sweep's ``engine`` key names (:class:`~vsform.sweep.spec.EngineSpec`);
     fixed-step runs of one structure go in batches (:func:`~vsform.sweep.planning.batches`, at least one per
@@ -231,14 +392,26 @@ def run_sweep(
     ------
     ScenarioError
         If the sweep file, its base scenario or an override is invalid, or ``out`` holds another sweep.
+    SweepInterrupted
+        On SIGINT or SIGTERM (:func:`stop_signals`), once the table of the finished runs is written.
+    SimulationError
+        If a worker process of the pool dies (the table of the finished runs is written first).
     """
     sweep, base, source = load_sweep(path)
     fixed = sweep.engine.fixed
     specs = plan(sweep, base, source, validate=not fixed, path=path)
     routes = route(sweep, base, source, specs, path=path) if fixed else [Route()] * len(specs)
     directory = Path(out)
-    prepare(directory, sweep, base, force)
-    done = read_records(directory, specs)
+    repair = prepare(directory, sweep, base, force)
+    fp = fingerprint(sweep, base)
+    scan = scan_records(directory, specs, fp)
+    notes: list[str] = []
+    if repair is not None:
+        notes.append(repair.message(scan, len(specs)))
+    elif scan.problems():
+        notes.append(f"{directory / 'runs'}: " + "; ".join(scan.problems()))
+    _tell(notes, notify)
+    done = scan.done
     todo = [(s, r) for s, r in zip(specs, routes, strict=True) if s.run_id not in done]
     n_workers = workers or os.cpu_count() or 1
     units = batches([s for s, _ in todo], [r for _, r in todo], sweep.engine, n_workers)
@@ -253,26 +426,41 @@ def run_sweep(
     if progress is not None:
         progress(len(done), len(specs))
     parquet: Path | None = None
-    try:
-        if not tasks:
-            stream: Iterator[list[dict[str, Any]]] = iter(())
-        elif dask is not None:
-            stream = _dask(tasks, dask, workers)
-        elif n_workers <= 1 or len(tasks) == 1:
-            stream = _serial(tasks)
-        else:
-            stream = _pool(tasks, min(n_workers, len(tasks)))
-        for recs in stream:
-            for rec in recs:
-                write_record(directory, rec)  # the moment its batch ends: an interruption loses nothing done
-                records[rec["run_id"]] = rec
-            if progress is not None:
-                progress(len(records), len(specs))
-    finally:
-        rows = table_rows(list(records.values()), columns)
-        parquet = write_tables(directory, rows, columns)
+    stopped = False
+    with stop_signals() as how:
+        stream: Iterator[list[dict[str, Any]]] = iter(())
+        try:
+            if not tasks:
+                pass
+            elif dask is not None:
+                stream = _dask(tasks, dask, workers)
+            elif n_workers <= 1 or len(tasks) == 1:
+                stream = _serial(tasks)
+            else:
+                stream = _pool(tasks, min(n_workers, len(tasks)))
+            for recs in stream:
+                for rec in recs:
+                    write_record(directory, rec, fp)  # the moment its batch ends: an interruption loses nothing done
+                    records[rec["run_id"]] = rec
+                if progress is not None:
+                    progress(len(records), len(specs))
+        except KeyboardInterrupt:
+            stopped = True
+        finally:
+            close = getattr(stream, "close", None)
+            if close is not None:
+                close()  # a pool's workers are killed now, not when the generator is collected
+            rows = table_rows(list(records.values()), columns)
+            parquet = write_tables(directory, rows, columns)
+    if stopped:
+        name = how.get("signal", "SIGINT")
+        table = directory / "table.csv"
+        raise SweepInterrupted(f"stopped by {name}: {len(records)} of {len(specs)} runs done, in {table}; the same "
+                               "command resumes the rest", done=len(records), total=len(specs), table=table,
+                               signal_name=name) from None
     return SweepOutcome(directory, len(specs), len(records) - len(done), len(done),
-                        sum(r["status"] != "ok" for r in records.values()), directory / "table.csv", parquet, rows)
+                        sum(r["status"] != "ok" for r in records.values()), directory / "table.csv", parquet, rows,
+                        tuple(notes))
 
 
 def report_runs(path: str | Path, out: str | Path, run_ids: Sequence[str]) -> list[Path]:

@@ -25,6 +25,7 @@ from vsform.config.scenario import Scenario
 from vsform.engine.ensemble import check_supported, unsupported_features
 from vsform.engine.fixed import _multiple, output_times
 from vsform.errors import ScenarioError
+from vsform.sim.budget import TooLargeError, available_memory, check_fits
 from vsform.sweep.spec import DEFAULT_BATCH, EngineSpec, Sweep, load_sweep
 
 SEED_STREAM = 0x73656564
@@ -92,6 +93,9 @@ def plan(
     ScenarioError
         When ``validate``: if an override does not fit the scenario (naming the run), or if
         ``metrics.after`` is past a run's duration (:func:`check_metrics`).
+    TooLargeError
+        When ``validate``: if a run cannot fit in the memory available (:func:`check_size`), before any
+        run starts.
     """
     cases: list[tuple[str | None, dict[str, Any]]] = list(sweep.cases.items()) or [(None, {})]
     keys = list(sweep.grid)
@@ -110,8 +114,25 @@ def plan(
             ident = hashlib.sha256(json.dumps({"overrides": ovr}, sort_keys=True).encode()).hexdigest()[:16]
             out.append(RunSpec(len(out), ident, case, values, r, seed, ovr))
     if validate:
-        check_metrics(sweep, out, [float(scenario_of(spec, base, source).duration) for spec in out], path)
+        have = available_memory()
+        durations = []
+        for spec in out:
+            sc = scenario_of(spec, base, source)
+            check_size(spec, sc, have)
+            durations.append(float(sc.duration))
+        check_metrics(sweep, out, durations, path)
     return out
+
+
+def check_size(spec: RunSpec, sc: Scenario, available: int | None) -> None:
+    """Refuse, naming the run, a run for :func:`vsform.sim.run.simulate` that cannot fit in ``available``
+    bytes (:func:`vsform.sim.budget.check_fits`, which simulate applies again in the worker): the whole
+    sweep is refused before it starts rather than failing at that run."""
+    try:
+        check_fits(sc, available)
+    except TooLargeError as exc:
+        raise TooLargeError(f"run {spec.index + 1} of the sweep ({describe_run(spec)}): {exc}", exc.estimate,
+                            exc.available) from None
 
 
 def check_metrics(sweep: Sweep, specs: Sequence[RunSpec], durations: Sequence[float], path: str | Path) -> None:
@@ -159,10 +180,12 @@ def route(
     out: list[Route] = []
     shipped = 0
     durations: list[float] = []
+    have = available_memory()
     for spec in specs:
         sc = scenario_of(spec, base, source)
         durations.append(float(sc.duration))
         if not eng.fixed:
+            check_size(spec, sc, have)
             out.append(Route())
             continue
         where = f"run {spec.index + 1} of the sweep ({describe_run(spec)})"
@@ -172,6 +195,7 @@ def route(
             except ScenarioError as exc:
                 raise ScenarioError(f"{where}: {exc} (or set engine.kind: auto)") from None
         elif unsupported_features(sc):
+            check_size(spec, sc, have)
             out.append(Route())
             continue
         h = float(eng.step)  # type: ignore[arg-type]

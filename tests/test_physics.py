@@ -13,7 +13,7 @@ from vsform.config.profiles import EPUCK, RobotProfile  # noqa: E402
 from vsform.config.realistic import Plant  # noqa: E402
 from vsform.core.unicycle import unicycle_closed_form  # noqa: E402
 from vsform.errors import ScenarioError, SimulationError  # noqa: E402
-from vsform.result import formation_index, tracking_error_norm
+from vsform.result import formation_index, tracking_error_norm  # noqa: E402
 from vsform.sim.drive import body_force, body_velocity  # noqa: E402
 from vsform.sim.physics import MujocoPlant, effective_mass_inertia, robot_mjcf  # noqa: E402
 

@@ -34,6 +34,7 @@ from vsform.cli.files import (
     staged_files,
     terminate_as_interrupt,
 )
+from vsform.cli.guard import STATE, console, guarded, out_console, say
 from vsform.cli.helptext import Command, Group
 from vsform.cli.outcome import Outcome, assess, failed, violated_text
 from vsform.cli.tune import tune
@@ -42,14 +43,13 @@ from vsform.config.scenario import Scenario
 from vsform.config.starter import STARTER_TOML, STARTER_YAML
 from vsform.core.conditions import CheckReport
 from vsform.core.metrics import decay, peak, segment_bounds
-from vsform.errors import ScenarioError, SimulationError, VsformError
+from vsform.errors import ScenarioError, SimulationError
 from vsform.io import atomic_path
 from vsform.result import Result, formation_index, load_result, tracking_error_norm
 from vsform.runtime.config import Faults
 from vsform.runtime.launch import (
     INSECURE_TEXT,
     InsecureBusWarning,
-    LaunchFailedError,
     LaunchOptions,
     check_launchable,
     launch,
@@ -69,9 +69,6 @@ from vsform.views.style import figure_formats
 app = typer.Typer(cls=Group, add_completion=False, no_args_is_help=True,
                   help="Distributed formation control of unicycle robots (Sadowska et al., Int. J. Control "
                        "84(11), 2011).")
-console = Console(stderr=True)
-out_console = Console(markup=False)  # it prints user text (names, paths, keys): no rich markup in it
-STATE = {"debug": False}
 
 # the names kept for one release (tests and scripts used them from here)
 _check_target = check_target
@@ -97,56 +94,9 @@ def main(
     STATE["debug"] = debug
 
 
-def _say(text: str, style: str = "") -> None:
-    """One message on stderr: ``STYLE: text`` (user text is escaped)."""
-    head = {"warning": "[yellow]warning:[/yellow] ", "error": "[red]error:[/red] ", "note": "note: "}.get(style, "")
-    console.print(head + escape(text), highlight=False, soft_wrap=True)
-
-
-def guarded(func: Callable[[], int]) -> None:
-    """Run a command body, mapping vsform errors to one-line messages and exit codes."""
-    try:
-        code = func()
-    except LaunchFailedError as exc:  # a deployment that did not complete as asked: kept in a *.failed folder
-        if STATE["debug"]:
-            raise
-        console.print(f"[red]launch failed:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(1) from None
-    except ScenarioError as exc:
-        if STATE["debug"]:
-            raise
-        console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
-    except SimulationError as exc:
-        if STATE["debug"]:
-            raise
-        console.print(f"[red]simulation failed:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(1) from None
-    except VsformError as exc:
-        if STATE["debug"]:
-            raise
-        console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
-    except OSError as exc:  # an output path that cannot be written (under a file, read-only, a directory...)
-        if STATE["debug"]:
-            raise
-        console.print(f"[red]error:[/red] {escape(os_error_text(exc))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
-    except MemoryError:
-        if STATE["debug"]:
-            raise
-        console.print("[red]error:[/red] out of memory: the run is too large for this machine (fewer output "
-                      "times -- a larger output_step or a shorter duration -- or fewer robots)", highlight=False)
-        raise typer.Exit(1) from None
-    except KeyboardInterrupt:
-        console.print("interrupted; nothing half-written was left behind")
-        raise typer.Exit(130) from None
-    raise typer.Exit(code)
-
-
 def _note(text: str) -> None:
     """A note on stderr (what the clean-up of stale temporary folders did: :func:`vsform.cli.files.clean_stale`)."""
-    _say(text, "note")
+    say(text, "note")
 
 
 def _kept(replacement: Replacement, target: Path) -> None:
@@ -154,7 +104,7 @@ def _kept(replacement: Replacement, target: Path) -> None:
     if replacement.kept:
         shown = ", ".join(replacement.kept[:6]) + (f" and {len(replacement.kept) - 6} more"
                                                    if len(replacement.kept) > 6 else "")
-        _say(f"kept {len(replacement.kept)} file(s) in {target}/ that this command did not write: {shown} "
+        say(f"kept {len(replacement.kept)} file(s) in {target}/ that this command did not write: {shown} "
              "(made from the earlier outputs)", "note")
 
 
@@ -376,17 +326,17 @@ def _report_outcome(outcome: Outcome, report: CheckReport) -> None:
         console.print(f"[red]simulation failed:[/red] {escape(str(outcome.failure['message']))}"  # type: ignore[index]
                       if outcome.failure else "[red]simulation failed[/red]", highlight=False, soft_wrap=True)
         if not report.ok:
-            _say(f"Theorem {report.theorem} conditions are violated (see above): "
+            say(f"Theorem {report.theorem} conditions are violated (see above): "
                  + "; ".join(c.name for c in report.violated), "note")
     elif outcome.outcome == "diverged":
-        _say("the run diverged: " + outcome.problems[0].removeprefix("diverged: "), "error")
+        say("the run diverged: " + outcome.problems[0].removeprefix("diverged: "), "error")
     elif outcome.outcome == "incomplete":
-        _say(next(p for p in outcome.problems if p.startswith("incomplete")), "error")
+        say(next(p for p in outcome.problems if p.startswith("incomplete")), "error")
 
 
 def _warn_before(report: CheckReport) -> None:
     if not report.ok:
-        _say(f"Theorem {report.theorem} conditions violated: {violated_text(report)}; running anyway "
+        say(f"Theorem {report.theorem} conditions violated: {violated_text(report)}; running anyway "
              "(the theorem does not guarantee this run: it exits 1)", "warning")
 
 
@@ -643,7 +593,7 @@ def paper(
             out_console.print("\nSection 5 with E-Puck robots in the loop (experiment-epuck/experiment.md):")
             out_console.print(run.experiment.markdown(), highlight=False, soft_wrap=True)
         for s in run.skipped:
-            _say(s.text() + " (listed under \"skipped\" in findings.json)", "warning")
+            say(s.text() + " (listed under \"skipped\" in findings.json)", "warning")
         _kept(replacement, out)
         return 0
 
@@ -812,7 +762,7 @@ def launch_command(
                     console.print(escape(remote_instructions(tmp, options)), highlight=False, soft_wrap=True)
 
             if insecure:
-                _say(INSECURE_TEXT, "warning")
+                say(INSECURE_TEXT, "warning")
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", InsecureBusWarning)  # said above, once

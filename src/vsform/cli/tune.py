@@ -1,9 +1,9 @@
 """``vsform tune``: design the gains of a formation (:mod:`vsform.tune`).
 
-Registered in :mod:`vsform.cli` as ``app.command("tune")(tune)``. It does not import :mod:`vsform.cli`
-(which imports it), so it maps errors to messages and exit codes itself, by the same rules: a
-:class:`~vsform.errors.VsformError` prints one line and exits 2 (bad input), a failed simulation or a
-tuning without a feasible candidate exits 1, ``vsform --debug`` shows the traceback.
+Registered in :mod:`vsform.cli` as ``app.command("tune")(tune)``. Errors become messages and exit codes by
+the rules of every command (:func:`vsform.cli.guard.guarded`): a :class:`~vsform.errors.VsformError` prints
+one line and exits 2 (bad input), a failed simulation or a tuning without a feasible candidate exits 1,
+``vsform --debug`` shows the traceback.
 """
 
 from __future__ import annotations
@@ -14,19 +14,11 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 
-from vsform.errors import ScenarioError, SimulationError, VsformError
+from vsform.cli.guard import console, guarded, out_console
+from vsform.errors import ScenarioError
 from vsform.tune import TuneProgress, load_tuning, run_tuning, write_outputs
-
-console = Console(stderr=True)
-out_console = Console(markup=False)  # it prints user text (names, paths): no rich markup in it
-
-
-def _debug(ctx: typer.Context) -> bool:
-    """Whether the root command was given ``--debug`` (vsform's callback keeps it among its params)."""
-    return bool(ctx.find_root().params.get("debug", False))
 
 
 def _fmt(x: float) -> str:
@@ -34,7 +26,6 @@ def _fmt(x: float) -> str:
 
 
 def tune(
-    ctx: typer.Context,
     file: Annotated[Path, typer.Argument(help="tuning file (.yaml, .yml or .toml)", show_default=False)],
     out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="output directory (default: tune-NAME beside the tuning file); a restart into it "
@@ -57,30 +48,8 @@ def tune(
 
     Exit 0 on success, 1 when no candidate met the constraints, 2 on bad input.
     """
-    debug = _debug(ctx)
-    try:
-        code = _body(file, out, trials, dask, workers, force, html_report)
-    except SimulationError as exc:
-        if debug:
-            raise
-        console.print(f"[red]simulation failed:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(1) from None
-    except VsformError as exc:
-        if debug:
-            raise
-        console.print(f"[red]error:[/red] {escape(str(exc))}", highlight=False, soft_wrap=True)
-        raise typer.Exit(2) from None
-    except OSError as exc:
-        if debug:
-            raise
-        where = f"{exc.filename}: " if exc.filename else ""
-        console.print(f"[red]error:[/red] {escape(where + (exc.strerror or str(exc)))}", highlight=False,
-                      soft_wrap=True)
-        raise typer.Exit(2) from None
-    except KeyboardInterrupt:
-        console.print("interrupted; the journal keeps every finished batch: the same command resumes")
-        raise typer.Exit(130) from None
-    raise typer.Exit(code)
+    guarded(lambda: _body(file, out, trials, dask, workers, force, html_report),
+            interrupted="interrupted; the journal keeps every finished batch: the same command resumes")
 
 
 def _body(file: Path, out: Path | None, trials: int | None, dask: str | None, workers: int | None, force: bool,

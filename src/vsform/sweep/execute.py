@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from vsform.cluster import dask_client
 from vsform.config.load import scenario_from_dict
 from vsform.config.scenario import Scenario
 from vsform.core.tracking import tracking_error
@@ -301,27 +302,15 @@ def _pool(tasks: Sequence[BatchTask], workers: int) -> Iterator[list[dict[str, A
 
 
 def _dask(tasks: Sequence[BatchTask], address: str, workers: int | None) -> Iterator[list[dict[str, Any]]]:
-    try:  # optional extra [cluster]: only a sweep sent to Dask needs it
-        from distributed import Client, LocalCluster
-        from distributed import as_completed as dask_completed
-    except ImportError:
-        raise ScenarioError("--dask needs dask.distributed: pip install 'vsform[cluster]'") from None
-    cluster = None
-    if address == "local":
-        cluster = LocalCluster(host="127.0.0.1", n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None)
-        address = cluster.scheduler_address
-    try:
-        with Client(address) as client:
-            futures = [client.submit(run_batch, t, pure=False) for t in tasks]
-            try:
-                for f in dask_completed(futures):
-                    yield f.result()
-            finally:
-                client.cancel(futures)
-    finally:
-        if cluster is not None:
-            cluster.close()
+    with dask_client(address, workers) as client:  # refuses first, clearly, without the extra [cluster]
+        from distributed import as_completed as dask_completed  # optional extra [cluster], present here
+
+        futures = [client.submit(run_batch, t, pure=False) for t in tasks]
+        try:
+            for f in dask_completed(futures):
+                yield f.result()
+        finally:
+            client.cancel(futures)
 
 
 @contextlib.contextmanager

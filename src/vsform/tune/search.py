@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from vsform.cluster import dask_client
 from vsform.errors import ScenarioError
 from vsform.tune.objective import Evaluator, Outcome, evaluate_chunk
 from vsform.tune.spec import Problem
@@ -192,30 +193,16 @@ def _dispatch(evaluator: Evaluator, dask: str | None, workers: int | None) -> It
     if dask is None:
         yield evaluator.evaluate
         return
-    try:  # optional extra [cluster]: only a tuning sent to Dask needs it
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise ScenarioError("--dask needs dask.distributed: pip install 'vsform[cluster]'") from None
-    cluster = None
-    address = dask
-    if dask == "local":
-        cluster = LocalCluster(host="127.0.0.1", n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None)
-        address = cluster.scheduler_address
-    try:
-        with Client(address) as client:
-            shared = client.scatter(evaluator, broadcast=True)
-            n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+    with dask_client(dask, workers) as client:
+        shared = client.scatter(evaluator, broadcast=True)
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
 
-            def run(rows: np.ndarray) -> list[Outcome]:
-                chunks = [c for c in np.array_split(np.asarray(rows), min(n_workers, len(rows))) if len(c)]
-                futures = [client.submit(evaluate_chunk, shared, c, pure=False) for c in chunks]
-                return [o for part in client.gather(futures) for o in part]
+        def run(rows: np.ndarray) -> list[Outcome]:
+            chunks = [c for c in np.array_split(np.asarray(rows), min(n_workers, len(rows))) if len(c)]
+            futures = [client.submit(evaluate_chunk, shared, c, pure=False) for c in chunks]
+            return [o for part in client.gather(futures) for o in part]
 
-            yield run
-    finally:
-        if cluster is not None:
-            cluster.close()
+        yield run
 
 
 # ------------------------------------------------------------------------------------------------ search

@@ -11,41 +11,49 @@ Workload: a ring of N robots behind the unicycle virtual centre v = 1 m/s, omega
 v_di >= 0.6 m/s), gains c = (c^x, c^y, c^theta) = (1.5, 3, 2) and couplings (1, 2, 0.5) on every edge,
 kinematic law, 20 s on the output grid of 0.05 s (401 samples).
 
-Two rows per N, each measured in a fresh subprocess (so that one N's peak memory is not another's),
-under an address-space limit (``--memory-limit``, default 6 GiB) and a time limit (``--timeout``):
+Rows per N, each measured in a fresh subprocess (so that one N's peak memory is not another's), under an
+address-space limit (``--memory-limit``, default 6 GiB) and a time limit (``--timeout``):
 
-* ``check_system`` -- :func:`vsform.core.conditions.check_system` on a System assembled from arrays
-  (the places as one constant array, not one expression per robot; the graph, gains and matrices
-  (18)-(20) as :func:`vsform.build.build_system` makes them). Its formation builds the table that
-  continues the desired headings theta_di in time on first use (the check never needs theta_di; the
-  pre-issue-18 check did, through ``Formation.desired``, and paid for the table inside the check).
-  Columns: the time to assemble the System ("build"), the check's wall and CPU time, its peak of
-  traced memory (tracemalloc: numpy arrays and Python objects allocated during the check), the
-  process's peak resident memory (ru_maxrss, ~230 MB of it the imported libraries) and the verdict.
-* ``vsform check`` -- :func:`vsform.sim.check.check` on the same formation written as a scenario
-  (N robot entries, as ``vsform check FILE`` loads it; only up to ``--scenario-max`` robots, default
-  10^4): wall time of loading the scenario (``scenario_from_dict``), of building the System alone
-  (``build_system``: one sympy expression per place coordinate, the heading table), and of
-  ``check(scenario)``, which builds it again and checks it (wall and CPU time); the process's peak
-  resident memory (ru_maxrss) and the verdict.
+* ``check_system`` -- :func:`vsform.core.conditions.check_system` alone, on a System assembled from
+  arrays (the places as one array, the graph, gains and matrices (18)-(20) as
+  :func:`vsform.build.build_system` makes them). Columns: the time to assemble the System ("build"),
+  the check's wall and CPU time, its peak of traced memory (tracemalloc: numpy arrays and Python objects
+  allocated during the check), the process's peak resident memory (ru_maxrss, ~230 MB of it the
+  imported libraries) and the verdict.
+* ``generated`` -- the same ring as a scenario with a generated formation (``formation: {robots: N,
+  layout: circle, radius: 2, topology: ring, offset: ...}``, what examples/scenarios/generated-ring.yaml
+  holds), in process: loading and validating it (``scenario_from_dict``), building the System alone
+  (``build_system``), then :func:`vsform.sim.check.check` (which builds it again, then checks), wall and
+  CPU time; the peak traced memory of load + check; ru_maxrss.
+* ``vsform check`` -- END TO END: the command ``vsform check FILE`` on that scenario written as YAML, in
+  its own process (interpreter start, imports, load, build, check, the printed report): wall time, CPU
+  time and peak resident memory of that process (its ru_maxrss: everything, the libraries included).
+  This is the row of issue 18 item 3 (N = 1e5: <= 10 s and <= 1 GB).
+* ``listed`` -- the same ring with its N robots listed one by one (``robots:`` entries, the pre-issue-18
+  way to write it; only up to ``--listed-max`` robots, default 10^4): load, build, check as ``generated``.
 
-``--conditions FILE`` measures the ``check_system`` of another copy of conditions.py (in both rows), so
-that a before/after comparison runs on the same tree. Timings on a shared machine are noisy (compare
-the CPU column when the load is high): each figure is one measurement.
+The in-process rows trace memory while they run (tracemalloc hooks every allocation: their time and CPU
+columns include that overhead, large where many Python objects are made, as ``listed``'s); the
+``vsform check`` row is not traced.
+
+``--conditions FILE`` measures the ``check_system`` of another copy of conditions.py (in the in-process
+rows), so that a before/after comparison runs on the same tree. Timings on a shared machine are noisy
+(compare the CPU column when the load is high): each figure is one measurement.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import importlib.util
 import json
 import os
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -53,9 +61,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import numpy as np
+import yaml
 
 import vsform.sim.check as check_module
-from vsform.angle import AngleContinuation
 from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
 from vsform.core import conditions
@@ -73,11 +81,14 @@ V, OMEGA = 1.0, "0.2*sin(t)"
 GAINS = (1.5, 3.0, 2.0)
 COUPLING = (1.0, 2.0, 0.5)
 RADIUS = 2.0
+OFFSET = (0.1, 0.1, 0.05)
 PE = "col(omega_di) persistently exciting (Def. 2.2)"
+MODES = ("check_system", "generated", "vsform check", "listed")
+VSFORM = Path(sys.executable).with_name("vsform")
 
 
 def places(n: int) -> np.ndarray:
-    """(N, 2) places on a circle of radius RADIUS [m] (N = 3: a triangle)."""
+    """(N, 2) places on a circle of radius RADIUS [m] (N = 3: a triangle), robot 1 on the x axis."""
     a = 2.0 * np.pi * np.arange(n) / n
     return RADIUS * np.stack([np.cos(a), np.sin(a)], axis=1)
 
@@ -88,56 +99,38 @@ def ring_edges(n: int) -> np.ndarray:
     return e[np.lexsort((e[:, 1], e[:, 0]))]
 
 
-def scenario_dict(n: int) -> dict[str, Any]:
-    """The ring as a scenario file would hold it: one entry per robot."""
-    p = places(n)
-    robots = [{"pose": [float(x) + 0.1, float(y) - 0.1, 0.05], "place": [float(x), float(y)]} for x, y in p]
+def _common(n: int) -> dict[str, Any]:
     return {
         "name": f"ring-{n}", "duration": DURATION, "output_step": STEP, "law": "kinematic",
         "reference": {"type": "unicycle", "v": V, "omega": OMEGA, "start": [0, 0, 0]},
         "defaults": {"gains": dict(zip(("c_x", "c_y", "c_theta"), GAINS, strict=True))},
-        "robots": robots,
-        "graph": {"topology": "ring" if n >= 3 else "none",
-                  "coupling": dict(zip(("ct_x", "ct_y", "ct_theta"), COUPLING, strict=True))},
     }
 
 
-class ArrayShape(Shape):
-    """Constant places from one (N, 2) array: a Shape without one expression per robot coordinate."""
-
-    def __init__(self, xy: np.ndarray) -> None:
-        self.funcs = []
-        self.n_robots = len(xy)
-        self.is_constant = True
-        self._const = np.zeros((4, self.n_robots, 2))
-        self._const[0] = xy
-
-    def __call__(self, t: np.ndarray) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        return np.broadcast_to(self._const[:, None], (4, t.size, self.n_robots, 2))
+def generated_dict(n: int) -> dict[str, Any]:
+    """The ring as a scenario with a generated formation (a few lines whatever N)."""
+    coupling = dict(zip(("ct_x", "ct_y", "ct_theta"), COUPLING, strict=True))
+    return {**_common(n),
+            "formation": {"robots": n, "layout": "circle", "radius": RADIUS, "offset": list(OFFSET),
+                          **({"topology": "ring"} if n >= 3 else {})},
+            "graph": {"coupling": coupling}}
 
 
-class LazyFormation(Formation):
-    """A Formation whose heading table (theta_di continued in time) is built on first use, not at once."""
-
-    def __init__(self, reference: UnicycleReference, shape: Shape, min_speed: float = 1e-9) -> None:
-        self.reference = reference
-        self.shape = shape
-        self.n_robots = shape.n_robots
-        self.min_speed = min_speed
-
-    @functools.cached_property
-    def _continuation(self) -> AngleContinuation:  # type: ignore[override]
-        return AngleContinuation(self._relative_heading, step=0.01, label="the desired heading theta_d")
+def listed_dict(n: int) -> dict[str, Any]:
+    """The ring as a scenario file would hold it before generated formations: one entry per robot."""
+    p = places(n)
+    robots = [{"pose": [float(x) + 0.1, float(y) - 0.1, 0.05], "place": [float(x), float(y)]} for x, y in p]
+    return {**_common(n), "robots": robots,
+            "graph": {"topology": "ring" if n >= 3 else "none",
+                      "coupling": dict(zip(("ct_x", "ct_y", "ct_theta"), COUPLING, strict=True))}}
 
 
 def array_system(n: int) -> System:
-    """The ring as a System, from arrays (what build_system makes of scenario_dict(n), less the per-robot
-    expressions and the eager heading table)."""
+    """The ring as a System, from arrays (what build_system makes of generated_dict(n), poses aside)."""
     edges = ring_edges(n) if n >= 3 else np.zeros((0, 2), dtype=np.int64)
     graph = Graph(n, edges, *(np.full(len(edges), g) for g in COUPLING))
     gains = TrackingGains(*(np.full(n, g) for g in GAINS))
-    formation = LazyFormation(UnicycleReference(V, OMEGA, (0.0, 0.0, 0.0)), ArrayShape(places(n)))
+    formation = Formation(UnicycleReference(V, OMEGA, (0.0, 0.0, 0.0)), Shape(places(n)))
     return System(formation=formation, graph=graph, gains=gains,
                   dynamic_gains=DynamicGains(np.ones(n), np.ones(n), np.ones(n)),
                   matrices=GainMatrices.build(gains, graph), law="kinematic", mass=np.ones(n),
@@ -167,8 +160,12 @@ def use_conditions(path: str) -> None:
     check_module.check_system = other  # type: ignore[assignment]
 
 
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def child(n: int, mode: str) -> dict[str, Any]:
-    """One measurement, in this (fresh) process."""
+    """One in-process measurement, in this (fresh) process."""
     t = output_grid(DURATION, STEP)
     check_system = conditions.check_system
     if mode == "check_system":
@@ -183,38 +180,87 @@ def child(n: int, mode: str) -> dict[str, Any]:
         tracemalloc.stop()
         out = {"build_s": t1 - t0, "check_s": t3 - t2, "check_cpu_s": c3 - c2, "peak_traced_mb": peak / 2**20}
     else:
-        d = scenario_dict(n)
+        d = generated_dict(n) if mode == "generated" else listed_dict(n)
+        c0 = time.process_time()
         t0 = time.perf_counter()
         sc = scenario_from_dict(d, f"ring-{n}")
         t1 = time.perf_counter()
         build_system(sc)  # timed alone: check() builds its own
-        t2, c2 = time.perf_counter(), time.process_time()
+        t2 = time.perf_counter()
+        tracemalloc.start()
+        c2 = time.process_time()
+        t3 = time.perf_counter()
         report = check(sc)
-        t3, c3 = time.perf_counter(), time.process_time()
-        out = {"load_s": t1 - t0, "build_s": t2 - t1, "check_s": t3 - t2, "check_cpu_s": c3 - c2}
+        t4, c4 = time.perf_counter(), time.process_time()
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        out = {"load_s": t1 - t0, "build_s": t2 - t1, "check_s": t4 - t3, "check_cpu_s": c4 - c2,
+               "total_cpu_s": c4 - c0, "peak_traced_mb": peak / 2**20}
     out.update({"ok": bool(report.ok), "violated": [c.name for c in report.violated], **_pe(report),
-                "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+                "max_rss_mb": _rss_mb()})
+    return out
+
+
+def _limit(memory_limit: float) -> Any:
+    def limit() -> None:
+        cap = int(memory_limit * 2**30)
+        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+    return limit
+
+
+def _failure(p: subprocess.CompletedProcess, memory_limit: float, wall: float) -> dict[str, Any]:
+    last = (p.stderr.strip().splitlines() or ["?"])[-1]
+    if "MemoryError" in p.stderr or "Unable to allocate" in p.stderr:
+        last = f"out of memory (> {memory_limit:g} GiB address space)"
+    return {"error": last[:120], "wall_s": wall}
+
+
+def measure_cli(n: int, timeout: float, memory_limit: float) -> dict[str, Any]:
+    """``vsform check FILE`` end to end in its own process: wall, CPU and peak RSS of that process."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"ring-{n}.yaml"
+        path.write_text(yaml.safe_dump(generated_dict(n), sort_keys=False), encoding="utf-8")
+        # a fresh intermediate process whose only child is the command: its RUSAGE_CHILDREN is the command's
+        probe = ("import resource, subprocess, sys, time, json; t0 = time.perf_counter(); "
+                 "p = subprocess.run(sys.argv[1:], capture_output=True, text=True); w = time.perf_counter() - t0; "
+                 "r = resource.getrusage(resource.RUSAGE_CHILDREN); "
+                 "print(json.dumps({'rc': p.returncode, 'wall_s': w, 'cpu_s': r.ru_utime + r.ru_stime, "
+                 "'max_rss_mb': r.ru_maxrss / 1024, 'out': p.stdout[-4000:], 'err': p.stderr[-2000:]}))")
+        cmd = [sys.executable, "-c", probe, str(VSFORM), "check", str(path)]
+        t0 = time.perf_counter()
+        try:
+            p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                               preexec_fn=_limit(memory_limit))
+        except subprocess.TimeoutExpired:
+            return {"error": f"still running after {timeout:g} s"}
+        if p.returncode != 0:
+            return _failure(p, memory_limit, time.perf_counter() - t0)
+        r = json.loads(p.stdout.strip().splitlines()[-1])
+    if r["rc"] not in (0, 1):
+        return {"error": (r["err"].strip().splitlines() or ["?"])[-1][:120], "wall_s": r["wall_s"]}
+    violated = [line.split("violated: ", 1)[1].split(":", 1)[0] for line in r["err"].splitlines()
+                if line.startswith("violated: ")]
+    gm = [line for line in r["out"].splitlines() if "geometric mean" in line]
+    out = {"check_s": r["wall_s"], "check_cpu_s": r["cpu_s"], "max_rss_mb": r["max_rss_mb"], "ok": r["rc"] == 0,
+           "violated": violated}
+    if gm:
+        out["geometric_mean"] = float(gm[0].split("geometric mean ", 1)[1].split(" ", 1)[0])
     return out
 
 
 def measure(n: int, mode: str, timeout: float, memory_limit: float, other: str | None = None) -> dict[str, Any]:
-    """Run :func:`child` in a subprocess under the limits; its JSON, or why there is none."""
-    def limit() -> None:
-        cap = int(memory_limit * 2**30)
-        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
-
+    """Run :func:`child` (or the command) in a subprocess under the limits; its JSON, or why there is none."""
+    if mode == "vsform check":
+        return measure_cli(n, timeout, memory_limit)
     cmd = [sys.executable, __file__, "--child", str(n), mode] + (["--conditions", other] if other else [])
     t0 = time.perf_counter()
     try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, preexec_fn=limit)
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, preexec_fn=_limit(memory_limit))
     except subprocess.TimeoutExpired:
         return {"error": f"still running after {timeout:g} s"}
     wall = time.perf_counter() - t0
     if p.returncode != 0:
-        last = (p.stderr.strip().splitlines() or ["?"])[-1]
-        if "MemoryError" in p.stderr or "Unable to allocate" in p.stderr:
-            last = f"out of memory (> {memory_limit:g} GiB address space)"
-        return {"error": last[:120], "wall_s": wall}
+        return _failure(p, memory_limit, wall)
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
@@ -243,7 +289,8 @@ def table(rows: list[dict[str, Any]]) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
-    ap.add_argument("--scenario-max", type=int, default=10_000, help="largest N run through a scenario")
+    ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES), help="rows to measure")
+    ap.add_argument("--listed-max", type=int, default=10_000, help="largest N run with its robots listed")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per measurement")
     ap.add_argument("--memory-limit", type=float, default=6.0, help="GiB of address space per measurement")
     ap.add_argument("--json", action="store_true")
@@ -257,8 +304,9 @@ def main() -> int:
         return 0
     rows = []
     for n in args.sizes:
-        modes = ["check_system"] + (["vsform check"] if n <= args.scenario_max else [])
-        for mode in modes:
+        for mode in args.modes:
+            if mode == "listed" and n > args.listed_max:
+                continue
             rows.append({"n": n, "mode": mode,
                          "result": measure(n, mode, args.timeout, args.memory_limit, args.conditions)})
             if not args.json:

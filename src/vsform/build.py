@@ -13,13 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsform.config.resolve import graph_edge_gains, schedule, switch_edges
+from vsform.config.resolve import formation_places, formation_seed, graph_edge_arrays, schedule, switch_edges
 from vsform.config.scenario import PathCentre, Scenario, constant_value
 from vsform.core.closed_loop import PoseJump, System
 from vsform.core.formation import Formation, Shape
 from vsform.core.graph import Graph
 from vsform.core.law import DynamicGains, GainMatrices, TrackingGains
 from vsform.core.reference import PathReference, Reference, UnicycleReference
+from vsform.expr import number_value
 from vsform.timebase import time_key
 
 
@@ -33,15 +34,46 @@ def reference_of(sc: Scenario) -> Reference:
 
 def formation_inputs(sc: Scenario) -> tuple:
     """What :func:`build_system` builds the formation from: equal tuples, equal formations."""
+    if sc.formation is not None:  # the places: the formation's keys and the seed of a random layout
+        return (sc.reference, sc.formation, sc.seed if sc.formation.seed is None else None)
     return (sc.reference, tuple(r.place for r in sc.robots))
 
 
+def shape_of(sc: Scenario) -> Shape:
+    """The places p_i(t): the listed robots' (numbers stay numbers: no expression per robot), or the
+    generated formation's array."""
+    if sc.formation is not None:
+        return Shape(formation_places(sc))
+    return Shape([r.place for r in sc.robots])
+
+
+def _constant(value: float | str, where: str) -> float:
+    """:func:`constant_value`, without sympy for a plain number (the same float)."""
+    num = number_value(value, where)
+    return num if num is not None else constant_value(value, where)
+
+
+def generated_poses(sc: Scenario, formation: Formation) -> np.ndarray:
+    """(N, 3) initial poses of a generated formation: the desired poses at t = 0 (Eqs. (12)-(13)) plus a
+    normal offset of standard deviations ``formation.offset``, from the second stream of its seed."""
+    f = sc.formation
+    assert f is not None  # callers check: internal use only
+    pose = formation.start_pose()
+    rng = np.random.default_rng(formation_seed(sc).spawn(2)[1])
+    scale = np.array([float(s) for s in f.offset])
+    if np.any(scale > 0):
+        pose = pose + scale * rng.standard_normal(size=pose.shape)
+    return pose
+
+
 def build_graph(sc: Scenario) -> Graph:
-    """The communication graph of a scenario: its topology, then its explicit edges (overriding gains)."""
-    gains = graph_edge_gains(sc)
-    keys = sorted(gains)
-    arr = np.array([gains[k] for k in keys]).reshape(-1, 3)
-    return Graph.from_edges(sc.n_robots, keys, arr[:, 0], arr[:, 1], arr[:, 2])
+    """The communication graph of a scenario: its topology, then its explicit edges (overriding gains).
+
+    The edges come sorted and unique (:func:`~vsform.config.resolve.graph_edge_arrays`; the schema refuses
+    an explicit edge listed twice), so the graph is made from the arrays as they are: O(E) in numpy.
+    """
+    edges, gains = graph_edge_arrays(sc)
+    return Graph(sc.n_robots, edges, gains[:, 0].copy(), gains[:, 1].copy(), gains[:, 2].copy())
 
 
 def build_system(sc: Scenario, *, formation: Formation | None = None) -> System:
@@ -55,14 +87,15 @@ def build_system(sc: Scenario, *, formation: Formation | None = None) -> System:
     """
     n = sc.n_robots
     if formation is None:
-        formation = Formation(reference_of(sc), Shape([r.place for r in sc.robots]))
+        formation = Formation(reference_of(sc), shape_of(sc))
 
     def gain(name: str) -> np.ndarray:
-        out = np.empty(n)
         default = getattr(sc.defaults.gains, name)
+        out = np.full(n, default if default is not None else 1.0)
         for k, r in enumerate(sc.robots):
             val = getattr(r.gains, name)
-            out[k] = val if val is not None else (default if default is not None else 1.0)
+            if val is not None:
+                out[k] = val
         return out
 
     gains = TrackingGains(gain("c_x"), gain("c_y"), gain("c_theta"))
@@ -70,16 +103,18 @@ def build_system(sc: Scenario, *, formation: Formation | None = None) -> System:
     graph = build_graph(sc)
     if sc.tracking_only:
         graph = graph.without_coupling()
-    mass = np.array([r.mass if r.mass is not None else sc.defaults.mass for r in sc.robots])
-    inertia = np.array([r.inertia if r.inertia is not None else sc.defaults.inertia for r in sc.robots])
-    poses = np.array(
-        [[constant_value(x, f"robots[{k + 1}].pose") for x in r.pose] for k, r in enumerate(sc.robots)]
-    )
-    if sc.law == "dynamic":
-        vel = np.array([r.velocity if r.velocity is not None else sc.defaults.velocity for r in sc.robots])
-        initial = np.concatenate([poses, vel], axis=1)
+    if sc.formation is not None:  # every robot takes the defaults
+        mass, inertia = np.full(n, float(sc.defaults.mass)), np.full(n, float(sc.defaults.inertia))
+        poses = generated_poses(sc, formation)
+        vel = np.tile(np.array(sc.defaults.velocity, dtype=float), (n, 1))
     else:
-        initial = poses
+        mass = np.array([r.mass if r.mass is not None else sc.defaults.mass for r in sc.robots])
+        inertia = np.array([r.inertia if r.inertia is not None else sc.defaults.inertia for r in sc.robots])
+        poses = np.array(
+            [[_constant(x, f"robots[{k + 1}].pose") for x in r.pose] for k, r in enumerate(sc.robots)]
+        )
+        vel = np.array([r.velocity if r.velocity is not None else sc.defaults.velocity for r in sc.robots])
+    initial = np.concatenate([poses, vel], axis=1) if sc.law == "dynamic" else poses
     jumps = tuple(
         sorted(
             (

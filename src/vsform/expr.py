@@ -128,6 +128,29 @@ def parse_expression(text: str | float | int, where: str = "") -> sp.Expr:
     return expr
 
 
+def number_value(value: object, where: str = "") -> float | None:
+    """The value of a plain number (int or float) as :class:`TimeFunction` gives it, without sympy; None
+    for anything else (text, sympy objects: parse those).
+
+    The same float as ``TimeFunction(value)(0.0)[0]`` and ``float(parse_expression(value).evalf())``,
+    bit for bit: a float as it is, an int correctly rounded, and -0.0 as +0.0 (sympy's numbers have no
+    signed zero). This is the fast path of constant places and poses: no expression per robot.
+
+    Raises
+    ------
+    ExpressionError
+        For a number that is not finite (the message of :func:`parse_expression`).
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        out = float(value)
+    except OverflowError:  # an int beyond float range
+        out = math.inf
+    if not math.isfinite(out):
+        raise ExpressionError(f"{_where(where)}expected a finite number; got {short_repr(value)}")
+    return out + 0.0  # -0.0 -> 0.0
+
 
 _MATH: dict[str, Callable[..., float]] = {
     "sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, "acos": math.acos,
@@ -316,10 +339,13 @@ class TimeFunction:
         self.expr: sp.Expr = expr if isinstance(expr, sp.Basic) else parse_expression(expr, where)
         self.order = order
         derivs = [self.expr]
-        for _ in range(order):
-            # abs and sign differentiate to DiracDelta at their kinks: the derivative almost everywhere
-            # (the impulse dropped) is what numpy can evaluate and what a solver stepping over a kink sees.
-            derivs.append(sp.diff(derivs[-1], T).replace(sp.DiracDelta, lambda *args: sp.S.Zero))
+        if self.expr.is_Number:  # what sympy.diff gives a number (its zero), without asking it
+            derivs += [sp.S.Zero] * order
+        else:
+            for _ in range(order):
+                # abs and sign differentiate to DiracDelta at their kinks: the derivative almost everywhere
+                # (the impulse dropped) is what numpy evaluates and what a solver stepping over a kink sees.
+                derivs.append(sp.diff(derivs[-1], T).replace(sp.DiracDelta, lambda *args: sp.S.Zero))
         if any(d.has(sp.Derivative, sp.Subs) for d in derivs):
             pre = f"{where}: " if where else ""
             raise ExpressionError(
@@ -334,6 +360,7 @@ class TimeFunction:
             except TypeError:  # e.g. a complex constant such as acos(2)
                 pre = f"{where}: " if where else ""
                 raise ExpressionError(f"{pre}expected a real number; got {self.expr}") from None
+            return  # a constant is its table of values: nothing to compile
         self._f = sp.lambdify(T, derivs, modules="numpy", cse=True)
 
     def __call__(self, t: np.ndarray | float) -> np.ndarray:

@@ -16,7 +16,69 @@ from vsform.errors import ScenarioError
 
 if TYPE_CHECKING:
     from vsform.config.network import GraphSwitch, LinkChannel, LinkFailure
-    from vsform.config.scenario import Scenario
+    from vsform.config.scenario import GeneratedFormation, Scenario
+
+
+def formation_seed(sc: Scenario) -> np.random.SeedSequence:
+    """The seed of a generated formation: ``formation.seed``, else the scenario's."""
+    f = sc.formation
+    assert f is not None  # callers check: internal use only
+    return np.random.SeedSequence(f.seed if f.seed is not None else sc.seed)
+
+
+def grid_rows(f: GeneratedFormation) -> int:
+    """Rows of ``layout: grid``: ``formation.rows``, else round(sqrt(N)) (as ``graph.topology: grid``)."""
+    return f.rows if f.rows is not None else max(1, int(round(np.sqrt(f.robots))))
+
+
+def formation_places(sc: Scenario) -> np.ndarray:
+    """(N, 2) the places p_i of a generated formation in the virtual centre's frame [m].
+
+    circle: p_k = R (cos a_k, sin a_k), a_k = 2 pi (k - 1) / N, R = ``radius`` or N ``spacing`` / (2 pi);
+    grid: row r = (k - 1) // C, column c = (k - 1) % C with C = ceil(N / rows), p_k = ``spacing``
+    (c - (C - 1) / 2, r - (rows - 1) / 2); random: uniform in the square of side ``side`` (or ``spacing``
+    sqrt(N)) centred on the VC, from the first stream of the formation's seed.
+    """
+    f = sc.formation
+    assert f is not None  # callers check: internal use only
+    n = f.robots
+    if f.layout == "circle":
+        radius = f.radius if f.radius is not None else n * f.spacing / (2.0 * np.pi)
+        a = 2.0 * np.pi * np.arange(n) / n
+        return radius * np.stack([np.cos(a), np.sin(a)], axis=1)
+    if f.layout == "grid":
+        rows = grid_rows(f)
+        cols = -(-n // rows)
+        k = np.arange(n)
+        return f.spacing * np.stack([k % cols - (cols - 1) / 2.0, k // cols - (rows - 1) / 2.0], axis=1)
+    side = f.side if f.side is not None else f.spacing * np.sqrt(n)
+    rng = np.random.default_rng(formation_seed(sc).spawn(2)[0])
+    return rng.uniform(-side / 2.0, side / 2.0, size=(n, 2))
+
+
+def formation_edges(sc: Scenario, places: np.ndarray | None = None) -> np.ndarray:
+    """(E, 2) 0-based edges i < j of ``formation.topology`` over the generated places, sorted; (0, 2) for
+    none. ``places``: :func:`formation_places` (computed when not given; geometric needs them)."""
+    f = sc.formation
+    assert f is not None  # callers check: internal use only
+    n = f.robots
+    k = np.arange(n, dtype=np.int64)
+    if f.topology == "ring":
+        e = np.stack([k, (k + 1) % n], axis=1)
+    elif f.topology == "grid":
+        cols = -(-n // grid_rows(f))
+        right = k[(k % cols < cols - 1) & (k + 1 < n)]
+        up = k[k + cols < n]
+        e = np.concatenate([np.stack([right, right + 1], axis=1), np.stack([up, up + cols], axis=1)])
+    elif f.topology == "geometric":
+        from scipy.spatial import cKDTree  # scipy's spatial index, imported where it is needed
+
+        xy = formation_places(sc) if places is None else places
+        e = cKDTree(xy).query_pairs(float(f.link_radius), output_type="ndarray")  # type: ignore[arg-type]
+    else:
+        return np.zeros((0, 2), dtype=np.int64)
+    e = np.sort(np.asarray(e, dtype=np.int64).reshape(-1, 2), axis=1)
+    return e[np.lexsort((e[:, 1], e[:, 0]))]
 
 
 def graph_edge_gains(sc: Scenario) -> dict[tuple[int, int], list[float]]:
@@ -33,10 +95,13 @@ def graph_edge_gains(sc: Scenario) -> dict[tuple[int, int], list[float]]:
         An edge naming an unknown robot, or joining a robot to itself.
     """
     g = sc.graph
-    base = topology_edges(
-        g.topology, sc.n_robots, rows=g.rows, radius=g.radius, seed=g.seed if g.seed is not None else sc.seed,
-        center=sc.robot_index(g.center, "graph.center") if g.topology == "star" else 0,
-    )
+    if sc.formation is not None and sc.formation.topology is not None:
+        base = [(int(i), int(j)) for i, j in formation_edges(sc).tolist()]
+    else:
+        base = topology_edges(
+            g.topology, sc.n_robots, rows=g.rows, radius=g.radius, seed=g.seed if g.seed is not None else sc.seed,
+            center=sc.robot_index(g.center, "graph.center") if g.topology == "star" else 0,
+        )
     gains = {e: [g.coupling.ct_x, g.coupling.ct_y, g.coupling.ct_theta] for e in base}
     for k, e in enumerate(g.edges):
         i = sc.robot_index(e.between[0], f"graph.edges[{k + 1}].between")
@@ -51,6 +116,56 @@ def graph_edge_gains(sc: Scenario) -> dict[tuple[int, int], list[float]]:
             e.ct_theta if e.ct_theta is not None else cur[2],
         ]
     return gains
+
+
+def graph_edge_arrays(sc: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`graph_edge_gains` as arrays, built without a dict of edges (O(E) in numpy, not in Python).
+
+    Returns
+    -------
+    edges : (E, 2) int64, 0-based, i < j, sorted (lexicographically)
+    gains : (E, 3) (ct_x, ct_y, ct_theta) of each edge
+
+    Raises
+    ------
+    ScenarioError
+        As :func:`graph_edge_gains`.
+    """
+    g = sc.graph
+    n = sc.n_robots
+    coupling = [g.coupling.ct_x, g.coupling.ct_y, g.coupling.ct_theta]
+    if sc.formation is not None and sc.formation.topology is not None:
+        base = formation_edges(sc)
+    else:
+        base = np.array(topology_edges(
+            g.topology, n, rows=g.rows, radius=g.radius, seed=g.seed if g.seed is not None else sc.seed,
+            center=sc.robot_index(g.center, "graph.center") if g.topology == "star" else 0,
+        ), dtype=np.int64).reshape(-1, 2)
+    key = np.sort(base[:, 0] * n + base[:, 1])
+    gains = np.tile(np.array(coupling, dtype=float), (key.size, 1))
+    if g.edges:  # few: merged one by one, as graph_edge_gains does
+        extra: dict[int, list[float]] = {}
+        for k, e in enumerate(g.edges):
+            i = sc.robot_index(e.between[0], f"graph.edges[{k + 1}].between")
+            j = sc.robot_index(e.between[1], f"graph.edges[{k + 1}].between")
+            if i == j:
+                raise ScenarioError(f"graph.edges[{k + 1}].between: an edge joins robot {i + 1} to itself")
+            code = min(i, j) * n + max(i, j)
+            pos = int(np.searchsorted(key, code))
+            found = pos < key.size and key[pos] == code
+            cur = gains[pos].tolist() if found else extra.get(code, coupling)
+            new = [e.ct_x if e.ct_x is not None else cur[0], e.ct_y if e.ct_y is not None else cur[1],
+                   e.ct_theta if e.ct_theta is not None else cur[2]]
+            if found:
+                gains[pos] = new
+            else:
+                extra[code] = new
+        if extra:
+            codes = np.array(sorted(extra), dtype=np.int64)
+            at = np.searchsorted(key, codes)
+            key = np.insert(key, at, codes)
+            gains = np.insert(gains, at, np.array([extra[c] for c in codes.tolist()], dtype=float), axis=0)
+    return np.stack([key // n, key % n], axis=1), gains.reshape(-1, 3)
 
 
 def schedule(sc: Scenario) -> list[GraphSwitch]:

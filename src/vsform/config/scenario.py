@@ -28,7 +28,7 @@ from vsform.config.safety import ArenaBounds, Obstacle, Safety, _obstacle_type, 
 from vsform.core.graph import topology_edges
 from vsform.errors import ExpressionError, ScenarioError
 from vsform.errors import short_repr as _short
-from vsform.expr import first_undefined_time, parse_expression
+from vsform.expr import first_undefined_time, number_value, parse_expression
 
 MAX_FILE_BYTES = 10_000_000
 """Largest scenario file read [bytes]; anything larger is refused before parsing."""
@@ -85,7 +85,8 @@ def _expr(value: Any) -> Any:
         raise _fail("vs_expression", "expected a number or an expression in t such as '0.2*sin(t)'; got {got}",
                     got=_short(value))
     try:
-        parse_expression(value)
+        if number_value(value) is None:  # a plain number needs no parse (the same checks, without sympy)
+            parse_expression(value)
     except ExpressionError as exc:
         raise _fail("vs_expression", "{why}", why=str(exc)) from None
     return value
@@ -96,7 +97,8 @@ def _const(value: Any) -> Any:
         raise _fail("vs_constant", "expected a number or a constant expression such as 'pi/3'; got {got}",
                     got=_short(value))
     try:
-        constant_value(value)
+        if number_value(value) is None:  # a plain number is a finite constant (the same checks, without sympy)
+            constant_value(value)
     except ExpressionError as exc:
         raise _fail("vs_constant", "{why}", why=str(exc)) from None
     return value
@@ -181,7 +183,10 @@ MAX_GENERATED_EDGES = 20_000_000
 class GeneratedFormation(_Model):
     """N robots generated instead of listed: places on a layout, initial poses the desired poses at t = 0
     plus a seeded normal offset, optionally a graph over the places. Robot k is named rk; every robot takes
-    ``defaults`` (gains, mass, inertia, velocity)."""
+    ``defaults`` (gains, mass, inertia, velocity). Its places are numbers, stored as one array (no expression
+    per robot): 10^5 robots are checked in seconds (benchmarks/bench_check.py). It runs the continuous closed
+    loop (vsform check, vsform run); sample_period, robot profiles, a plant mass or inertia of its own and
+    safety need the robots listed under robots."""
 
     robots: Int = Field(gt=0, le=MAX_GENERATED_ROBOTS, description="number of robots N")
     layout: Literal["circle", "grid", "random"] = Field(
@@ -203,7 +208,8 @@ class GeneratedFormation(_Model):
         (0.0, 0.0, 0.0), description="standard deviations (x, y, theta) of the normal offset of each initial pose "
         "from its desired pose at t = 0 (position (12), heading (13)) [m, m, rad]")
     seed: Int | None = Field(None, ge=0, description="seed of the random layout and of the offsets (default: the "
-                             "scenario's seed)")
+                             "scenario's seed); two streams spawned from it (numpy SeedSequence), the first for "
+                             "the layout, the second for the offsets")
 
     @model_validator(mode="after")
     def _check_layout(self) -> GeneratedFormation:
@@ -213,12 +219,17 @@ class GeneratedFormation(_Model):
                 raise ValueError(f"formation.{key}: only for layout: {layout}; got layout: {self.layout}")
         if self.rows is not None and self.rows > n:
             raise ValueError(f"formation.rows: expected at most the number of robots ({n}); got {self.rows}")
+        if self.rows is not None and (self.rows - 1) * -(-n // self.rows) >= n:
+            cols = -(-n // self.rows)
+            raise ValueError(f"formation.rows: {n} robots in rows of {cols} fill {-(-n // cols)} rows, not "
+                             f"{self.rows}; got {self.rows}")
         if any(s < 0 for s in self.offset):
             raise ValueError(f"formation.offset: expected standard deviations >= 0; got {list(self.offset)}")
         if self.topology == "ring" and n < 3:
             raise ValueError(f"formation.topology: a ring needs at least 3 robots; got formation.robots = {n}")
         if self.topology == "grid" and self.layout != "grid":
-            raise ValueError(f"formation.topology: grid joins the neighbours of layout: grid; got layout: {self.layout}")
+            raise ValueError("formation.topology: grid joins the neighbours of layout: grid; got layout: "
+                             f"{self.layout}")
         if (self.topology == "geometric") != (self.link_radius is not None):
             raise ValueError("formation.link_radius: required with topology: geometric, and only there; got "
                              f"topology: {self.topology}, link_radius: {self.link_radius}")
@@ -329,8 +340,8 @@ class Scenario(_Model):
     formation: GeneratedFormation | None = Field(
         None, description="generate the robots instead of listing them (large formations): N places on a layout, "
         "poses the desired ones at t = 0 plus a seeded offset, a named topology; null: the robots are listed")
-    robots: list[Robot] = Field(None, description="the robots, in order (robot 1 first); required unless formation "
-                                "generates them")
+    robots: list[Robot] = Field(None, description="the robots, in order (robot 1 first); required unless "  # type: ignore[arg-type]
+                                "formation generates them")  # None: not given (the validators below decide)
     graph: GraphSpec = Field(GraphSpec(), description="the communication graph")
     perturbations: list[Perturbation] = Field([], description="jumps of robot poses")
     integrator: Integrator = Field(Integrator(), description="ODE solver settings")
@@ -342,8 +353,9 @@ class Scenario(_Model):
     actuation: Actuation | None = Field(None, description="wheel commands: saturation, quantisation, latency, loss")
     plant: Plant = Field(Plant(), description="what the commands drive: ideal | mujoco, and its true mass and inertia")
     network: Network | None = Field(
-        None, description="imperfect communication (vsform.sim.network): per-link delay, jitter, loss, bursts, failures, "
-        "switching topologies, timeout policy; needs sample_period. null: every robot knows its neighbours' errors",
+        None, description="imperfect communication (vsform.sim.network): per-link delay, jitter, loss, bursts, "
+        "failures, switching topologies, timeout policy; needs sample_period. null: every robot knows its "
+        "neighbours' errors",
     )
     leader_follower: LeaderFollower | None = Field(
         None, description="run the leader-follower baseline (Desai et al. 2001, vsform.sim.baselines) instead of the "
@@ -375,7 +387,7 @@ class Scenario(_Model):
     def _robots_or_formation(cls, value: list[Robot], info: ValidationInfo) -> list[Robot]:
         generated = info.data.get("formation")
         if value and generated is not None:
-            raise ValueError(f"robots: give the robots or a generated formation, not both; got {len(value)} "
+            raise ValueError(f"give the robots or a generated formation, not both; got {len(value)} "
                              f"robot(s) and formation: ({generated.robots} robots)")
         if not value and generated is None and "formation" in info.data:
             raise PydanticCustomError("too_short", "expected at least 1 item(s)", {"min_length": 1, "actual_length": 0})
@@ -442,7 +454,7 @@ class Scenario(_Model):
 
     @model_validator(mode="after")
     def _check_references(self) -> Scenario:
-        names = self.robot_names()
+        names = self.robot_names() if self.formation is None else []  # generated: r1..rN, unique
         for k, r in enumerate(self.robots):
             if r.name is not None and (not r.name.strip() or r.name.strip().isdigit()):
                 raise ValueError(f"robots[{k + 1}].name: expected a name that is not empty and not a number "
@@ -487,8 +499,9 @@ class Scenario(_Model):
             [("reference.v", ref.v, 2), ("reference.omega", ref.omega, 2)] if isinstance(ref, UnicycleCentre)
             else [("reference.x", ref.x, 3), ("reference.y", ref.y, 3)]
         )
-        for k, r in enumerate(self.robots):
-            fields += [(f"robots[{k + 1}].place[{c + 1}]", r.place[c], 3) for c in range(2)]
+        for k, r in enumerate(self.robots):  # a number is defined everywhere: only expressions are asked
+            fields += [(f"robots[{k + 1}].place[{c + 1}]", r.place[c], 3) for c in range(2)
+                       if isinstance(r.place[c], str)]
         for where, text, order in fields:
             try:
                 t_bad = first_undefined_time(text, float(self.duration), order)
@@ -516,11 +529,13 @@ class Scenario(_Model):
         if self.formation is not None:  # robots r1..rN: no list of N names to search
             n = self.formation.robots
             text = ref.strip() if isinstance(ref, str) else ""
-            if text.isdigit() or (text[:1] == "r" and text[1:].isdigit() and text[1:2] != "0"):
-                ref = int(text.lstrip("r"))
-            if isinstance(ref, int) and not isinstance(ref, bool) and 1 <= ref <= n:
-                return ref - 1
+            if text[:1] == "r" and text[1:].isdigit() and text[1:2] != "0" and int(text[1:]) <= n:
+                return int(text[1:]) - 1
+            if text.isdigit():
+                ref = int(text)
             if isinstance(ref, int) and not isinstance(ref, bool):
+                if 1 <= ref <= n:
+                    return ref - 1
                 raise ScenarioError(f"{where}: expected a robot number in 1..{n}; got {ref}")
             raise ScenarioError(f"{where}: no robot named {_short(ref)}; the generated robots are r1, ..., r{n}")
         names = self.robot_names()

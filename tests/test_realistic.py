@@ -337,7 +337,7 @@ def test_dynamic_law_on_a_mismatched_plant_measured_effect():
         ({"defaults": {"profile": "epuck"}}, "sample_period: required"),
         ({"sensing": {"position_std": 0.01}}, "sample_period: required"),
         ({"sample_period": 0.04, "defaults": {"profile": "epuk"}}, "did you mean 'epuck'"),
-        ({"sample_period": 0.04, "plant": "bullet"}, "expected 'ideal' or 'mujoco'"),
+        ({"sample_period": 0.04, "plant": "bullet"}, "plant.type: no plant is registered as 'bullet'; known: ideal, mujoco"),
         ({"plant": {"mass": 2.0}}, "the ideal kinematic plant (10) has no mass"),
         ({"law": "dynamic", "plant": {"mass": [1.0, 2.0]}}, "plant.mass: expected one value per robot (3); got 2"),
         ({"sample_period": 0.04, "plant": "mujoco"}, "have none"),

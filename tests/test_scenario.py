@@ -84,7 +84,7 @@ def test_message_names_file_field_rule_and_value():
          "pose"), "origin", "my.yaml: robots[1].pose: expected a list of 3 numbers (x, y, theta); got 'origin'"),
         (("robots",), [], "my.yaml: robots: expected at least 1 item(s); got 0"),
         (("robots",), 4, "my.yaml: robots: expected a list; got 4"),
-        (("reference", "type"), "circle", "my.yaml: reference.type: expected one of 'unicycle', 'path'; got 'circle'"),
+        (("reference", "type"), "circle", "my.yaml: reference.type: expected one of 'unicycle', 'path' or the key of a registered one"),
         (("perturbations", 0,
          "time"), 60, "my.yaml: perturbations[1].time: expected a time within the duration 6 s; got 60"),
         (("perturbations", 0,

@@ -14,12 +14,15 @@ Quick use::
     I = vsform.formation_index(res)
 """
 
-from vsform import legacy
+from vsform import legacy, registry
 from vsform.config.load import load_scenario, scenario_from_dict
 from vsform.config.scenario import Scenario
 from vsform.core.conditions import CheckReport
+from vsform.core.extension import Law, LawContext, Metric, Plant
 from vsform.core.metrics import decay_rate, time_below
+from vsform.core.reference import Reference, ReferenceSample
 from vsform.errors import ScenarioError, SimulationError, VsformError
+from vsform.registry import register
 from vsform.result import Result, formation_index, load_result, tracking_error_norm
 from vsform.sim.check import check
 from vsform.sim.integrate import SolverOptions
@@ -38,6 +41,12 @@ legacy.install()  # the module paths of 0.1 (vsform.scenario, vsform.system, ...
 __all__ = [
     "CITATION",
     "CheckReport",
+    "Law",
+    "LawContext",
+    "Metric",
+    "Plant",
+    "Reference",
+    "ReferenceSample",
     "Result",
     "Scenario",
     "ScenarioError",
@@ -50,6 +59,8 @@ __all__ = [
     "load_result",
     "load_scenario",
     "paper",
+    "register",
+    "registry",
     "scenario_from_dict",
     "simulate",
     "time_below",

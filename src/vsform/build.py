@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vsform.config.extensions import make_law, make_plant, make_reference
 from vsform.config.resolve import formation_places, formation_seed, graph_edge_arrays, schedule, switch_edges
 from vsform.config.scenario import PathCentre, Scenario, constant_value
 from vsform.core.closed_loop import PoseJump, System
@@ -20,12 +21,16 @@ from vsform.core.formation import Formation, Shape
 from vsform.core.graph import Graph
 from vsform.core.law import DynamicGains, GainMatrices, TrackingGains
 from vsform.core.reference import PathReference, Reference, UnicycleReference
+from vsform.errors import ScenarioError
 from vsform.expr import number_value
 from vsform.timebase import time_key
 
 
 def reference_of(sc: Scenario) -> Reference:
-    """The virtual centre's trajectory: a path (45)-(46) or a unicycle (44)."""
+    """The virtual centre's trajectory: a path (45)-(46), a unicycle (44), or a registered one."""
+    own = make_reference(sc)  # a registered reference of the user's own (vsform.core.extension)
+    if own is not None:
+        return own
     if isinstance(sc.reference, PathCentre):
         return PathReference(sc.reference.x, sc.reference.y)
     start = tuple(constant_value(s, f"reference.start[{k + 1}]") for k, s in enumerate(sc.reference.start))
@@ -114,7 +119,14 @@ def build_system(sc: Scenario, *, formation: Formation | None = None) -> System:
             [[_constant(x, f"robots[{k + 1}].pose") for x in r.pose] for k, r in enumerate(sc.robots)]
         )
         vel = np.array([r.velocity if r.velocity is not None else sc.defaults.velocity for r in sc.robots])
-    initial = np.concatenate([poses, vel], axis=1) if sc.law == "dynamic" else poses
+    control, plant = make_law(sc), make_plant(sc)
+    if plant is not None:
+        initial = np.asarray(plant.initial_state(poses, vel), dtype=float)
+        if initial.shape != (n, plant.state_size):
+            raise ScenarioError(f"plant.type: the plant {sc.plant.type!r}: initial_state returned shape "
+                                f"{initial.shape}; expected ({n}, {plant.state_size}) (robots, state_size)")
+    else:
+        initial = np.concatenate([poses, vel], axis=1) if sc.law == "dynamic" else poses
     jumps = tuple(
         sorted(
             (
@@ -131,7 +143,9 @@ def build_system(sc: Scenario, *, formation: Formation | None = None) -> System:
     return System(
         formation=formation, graph=graph, gains=gains, dynamic_gains=dyn,
         matrices=GainMatrices.build(gains, graph), law=sc.law, mass=mass, inertia=inertia,
-        initial_state=initial, jumps=jumps, names=tuple(sc.robot_names()),
+        initial_state=initial, jumps=jumps, names=tuple(sc.robot_names()), control=control, plant=plant,
+        control_key=sc.controller.type if sc.controller is not None else "",
+        plant_key=sc.plant.type if plant is not None else "",
     )
 
 

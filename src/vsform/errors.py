@@ -80,3 +80,8 @@ class DamagedFileError(ScenarioError):
 
 class OutputBusyError(ScenarioError):
     """Another vsform process is writing the same output directory (its lock is held). Exit status 2."""
+
+
+class ExtensionNotice(UserWarning):
+    """A user's law or plant runs on a slower path than the paper's (the compiled closed loop runs only the
+    laws it compiled): said once, in one line, so a result never silently mixes two laws."""

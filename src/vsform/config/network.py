@@ -8,8 +8,9 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, model_serializer, model_validator
+from pydantic import Field, SerializerFunctionWrapHandler, model_serializer, model_validator
 
+from vsform.config.model import Model
 from vsform.config.resolve import directed_links, selected_pairs
 from vsform.core.graph import TOPOLOGIES, topology_edges
 
@@ -23,8 +24,7 @@ TimeoutPolicy = Literal["drop_both", "drop_one", "hold"]
 _EPS = 1e-9
 
 
-class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
+_Spec = Model
 
 
 # ------------------------------------------------------------------------------------------------- schema

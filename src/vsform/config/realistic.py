@@ -8,7 +8,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from vsform.config.model import Model
 
 if TYPE_CHECKING:
     from vsform.config.scenario import Scenario
@@ -16,8 +18,7 @@ if TYPE_CHECKING:
 SaturationPolicy = Literal["scale", "clip", "turn_first"]
 
 
-class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
+_Spec = Model
 
 
 class Sensing(_Spec):
@@ -81,7 +82,10 @@ class Plant(_Spec):
     list gives one per robot. ``plant: mujoco`` is short for ``plant: {type: mujoco}``.
     """
 
-    type: Literal["ideal", "mujoco"] = Field("ideal", description="ideal unicycle (10)/(29) or mujoco physics")
+    type: str = Field("ideal", description="ideal unicycle (10)/(29), mujoco physics, or the key of a registered "
+                      "plant of your own (docs/extending.md)")
+    parameters: dict[str, Any] = Field({}, description="a registered plant's parameters (keyword arguments of its "
+                                       "factory)")
     mass: float | list[float] | None = Field(None, description="true mass of the robots [kg] (see above)")
     inertia: float | list[float] | None = Field(None, description="true inertia about the vertical axis [kg m^2]")
     timestep: float = Field(0.001, gt=0, le=0.01, description="mujoco: physics time step [s]")
@@ -94,13 +98,16 @@ class Plant(_Spec):
     @classmethod
     def _from_name(cls, data: Any) -> Any:
         if isinstance(data, str):
-            if data not in ("ideal", "mujoco"):
-                raise ValueError(f"expected 'ideal' or 'mujoco'; got {data!r}")
             return {"type": data}
         return data
 
     @model_validator(mode="after")
     def _check_values(self) -> Plant:
+        if self.type not in ("ideal", "mujoco"):
+            for key in ("mass", "inertia"):
+                if getattr(self, key) is not None:
+                    raise ValueError(f"{key}: a registered plant ({self.type!r}) takes its values as parameters; got "
+                                     f"{key}: {getattr(self, key)!r}")
         for key in ("mass", "inertia"):
             val = getattr(self, key)
             vals = val if isinstance(val, list) else [val] if val is not None else []

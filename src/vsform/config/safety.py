@@ -8,8 +8,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from vsform.config.model import Model
 from vsform.core.safety import is_convex
 
 if TYPE_CHECKING:
@@ -22,8 +23,7 @@ SOLVERS = ("daqp", "quadprog", "osqp", "clarabel", "piqp")
 MAX_SAFETY_STEPS = 10_000_000
 
 
-class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
+_Spec = Model
 
 
 class Safety(_Spec):

@@ -17,10 +17,13 @@ import math
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import BeforeValidator, Discriminator, Field, Tag, ValidationInfo, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
+from vsform import registry
 from vsform.config.baselines import LeaderFollower, check_leader_follower
+from vsform.config.extensions import Controller, RegisteredCentre, check_extensions
+from vsform.config.model import Model
 from vsform.config.network import Network, check_network
 from vsform.config.profiles import RobotProfile
 from vsform.config.realistic import Actuation, Plant, Sensing, check_realistic
@@ -126,8 +129,7 @@ MAX_OUTPUT_TIMES = 10_000_000
 MAX_CONTROL_STEPS = 10_000_000
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
+_Model = Model
 
 
 class Gains(_Model):
@@ -255,6 +257,16 @@ class PathCentre(_Model):
     y: Expr = Field(description="y_vc(t) [m]")
 
 
+def _reference_tag(value: Any) -> str | None:
+    """Which model a ``reference`` is: the paper's two by their ``type``, anything else a registered one."""
+    kind = value.get("type") if isinstance(value, dict) else getattr(value, "type", None)
+    if kind is None:
+        return None  # no type and keys of neither: the union's own message
+    if kind in ("unicycle", "path"):
+        return kind
+    return "registered" if kind in registry.keys(registry.REFERENCES) else str(kind)  # else: not a tag, its message
+
+
 def _infer_reference_type(value: Any) -> Any:
     """``reference`` without ``type``: 'unicycle' if its keys are those of Eq. (44) (v, omega, start),
     'path' if they are x, y; anything else is left to the schema's own message."""
@@ -331,10 +343,16 @@ class Scenario(_Model):
     duration: Real = Field(gt=0, description="simulated time [s], from t = 0")
     output_step: Real = Field(0.1, gt=0, description="step of the output time grid [s]")
     law: Literal["kinematic", "dynamic"] = Field("kinematic", description="kinematic law (16) or dynamic law (36)")
+    controller: Controller | None = Field(
+        None, description="a registered control law of your own in place of (16)/(36), of the same law kind "
+        "(docs/extending.md); null: the paper's law")
     tracking_only: bool = Field(False, description="set every coupling gain to 0 (the single-robot tracking law)")
-    reference: Annotated[UnicycleCentre | PathCentre, BeforeValidator(_infer_reference_type)] = Field(
-        discriminator="type", description="the virtual centre's trajectory (type inferred from the keys when "
-        "not given: v/omega: unicycle, x/y: path)"
+    reference: Annotated[
+        Annotated[UnicycleCentre, Tag("unicycle")] | Annotated[PathCentre, Tag("path")]
+        | Annotated[RegisteredCentre, Tag("registered")],
+        Discriminator(_reference_tag), BeforeValidator(_infer_reference_type)] = Field(
+        description="the virtual centre's trajectory: unicycle (44), path (45)-(46) (type inferred from the keys "
+        "when not given: v/omega: unicycle, x/y: path) or the key of a registered reference (docs/extending.md)"
     )
     defaults: RobotDefaults = Field(RobotDefaults(), description="values every robot takes unless it states its own")
     formation: GeneratedFormation | None = Field(
@@ -371,6 +389,8 @@ class Scenario(_Model):
     )
     arena: ArenaBounds | None = Field(None, description="rectangular arena the safety filter keeps the robots in; "
                                       "null: none")
+    metrics: list[str] = Field([], description="registered run metrics of your own to compute for the run "
+                               "(summary.json, report, sweep tables; docs/extending.md)")
 
     @field_validator("robots", mode="before")
     @classmethod
@@ -448,6 +468,11 @@ class Scenario(_Model):
         return self
 
     @model_validator(mode="after")
+    def _check_extensions(self) -> Scenario:
+        check_extensions(self)
+        return self
+
+    @model_validator(mode="after")
     def _check_safety(self) -> Scenario:
         check_safety(self)
         return self
@@ -497,7 +522,8 @@ class Scenario(_Model):
         ref = self.reference
         fields: list[tuple[str, float | str, int]] = (
             [("reference.v", ref.v, 2), ("reference.omega", ref.omega, 2)] if isinstance(ref, UnicycleCentre)
-            else [("reference.x", ref.x, 3), ("reference.y", ref.y, 3)]
+            else [("reference.x", ref.x, 3), ("reference.y", ref.y, 3)] if isinstance(ref, PathCentre)
+            else []  # a registered reference: its own code (sampled over the run by vsform check)
         )
         for k, r in enumerate(self.robots):  # a number is defined everywhere: only expressions are asked
             fields += [(f"robots[{k + 1}].place[{c + 1}]", r.place[c], 3) for c in range(2)

@@ -15,9 +15,10 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import BeforeValidator, Field, ValidationInfo, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
+from vsform.config.model import Model
 from vsform.config.profiles import RobotProfile
 from vsform.config.scenario import Int, Real, RobotRef
 from vsform.errors import short_repr
@@ -34,8 +35,7 @@ THEOREM_LOWER = {name: 0.0 for name in (*ROBOT_GAINS, *EDGE_GAINS)} | {"c_y": -1
 """Each gain's bound from Theorems 3.1/3.2: the gain must be > this (c^y > -1 by Remark 4, the others > 0)."""
 
 
-class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
+_Spec = Model
 
 
 class FreeGain(_Spec):

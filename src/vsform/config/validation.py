@@ -11,7 +11,9 @@ from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ValidationError
+from pydantic_core import PydanticUndefined
 
+from vsform import registry
 from vsform.config.scenario import Scenario
 from vsform.errors import short_repr as _short
 
@@ -46,8 +48,11 @@ def _is_model(ann: Any) -> bool:
 
 
 def _tag_of(model: Any) -> Any:
+    """The tag of a union member: its ``type`` default, or its ``union_tag`` (a registered extension's)."""
     field = model.model_fields.get("type")
-    return field.default if field is not None else None
+    if field is not None and field.default is not PydanticUndefined:
+        return field.default
+    return getattr(model, "union_tag", None)
 
 
 def _descend(ann: Any, part: Any) -> tuple[Any, bool]:
@@ -214,12 +219,19 @@ def _message(err: Any, model: Any, data: Any, parts: list[Any], anns: list[Any])
     if kind == "missing":
         return parts, "required field missing"
     if kind == "union_tag_invalid":
-        tags = [t for t in (_tag_of(m) for m in _members(ann) if _is_model(m)) if t is not None]
-        close = difflib.get_close_matches(str(ctx.get("tag")), [str(t) for t in tags], n=1)
+        models = [m for m in _members(ann) if _is_model(m)]
+        tags = [t for t in (_tag_of(m) for m in models if getattr(m, "union_tag", None) is None) if t is not None]
+        own = [getattr(m, "registry_group", "") for m in models if getattr(m, "union_tag", None) is not None]
+        known = [k for g in own if g for k in registry.keys(g)]
+        close = difflib.get_close_matches(str(ctx.get("tag")), [str(t) for t in tags + known], n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
-        return [*parts, "type"], f"expected one of {', '.join(map(repr, tags))}; got {_short(ctx.get('tag'))}{hint}"
+        extra = (f" or the key of a registered one ({'known: ' + ', '.join(known) if known else 'none registered'}; "
+                 "docs/extending.md)") if own else ""
+        return [*parts, "type"], (f"expected one of {', '.join(map(repr, tags))}{extra}; got "
+                                  f"{_short(ctx.get('tag'))}{hint}")
     if kind == "union_tag_not_found":
-        return parts, "expected a 'type' key: 'unicycle' (keys v, omega, start) or 'path' (keys x, y)"
+        return parts, ("expected a 'type' key: 'unicycle' (keys v, omega, start), 'path' (keys x, y) or the key of "
+                       "a registered reference (docs/extending.md)")
     if kind == "literal_error":
         values = _literal_values(ann)
         close = difflib.get_close_matches(str(got), [str(v) for v in values], n=1)

@@ -79,25 +79,44 @@ class CheckReport:
     theorem: str
     law: str
     conditions: tuple[Condition, ...]
+    not_applicable: str = ""
+    """Why the theorem says nothing about this closed loop (a law or plant that is not the paper's), or ''.
+    The conditions are still evaluated (those on v_d, omega_d describe the reference whatever the law),
+    but none is a verdict: :attr:`ok` is True and nothing is 'violated'."""
+
+    @property
+    def applies(self) -> bool:
+        return not self.not_applicable
 
     @property
     def ok(self) -> bool:
-        """True when every (non-informational) condition holds."""
-        return all(c.holds for c in self.conditions if not c.informational)
+        """True when every (non-informational) condition holds, or when the theorem does not apply."""
+        return not self.violated
 
     @property
     def violated(self) -> list[Condition]:
+        if self.not_applicable:
+            return []
         return [c for c in self.conditions if not c.holds and not c.informational]
 
     def to_dict(self) -> dict[str, Any]:
-        return {"theorem": self.theorem, "law": self.law, "ok": self.ok,
-                "conditions": [plain_data(asdict(c)) for c in self.conditions]}
+        out = {"theorem": self.theorem, "law": self.law, "ok": self.ok,
+               "conditions": [plain_data(asdict(c)) for c in self.conditions]}
+        if self.not_applicable:
+            out["applicable"] = False
+            out["not_applicable"] = self.not_applicable
+        return out
 
     def text(self) -> str:
-        lines = [f"Theorem {self.theorem} ({self.law} law): " + ("all conditions hold" if self.ok else
-                 f"{len(self.violated)} condition(s) violated")]
+        if self.not_applicable:
+            head = f"Theorem {self.theorem} ({self.law} law): not applicable to {self.not_applicable}"
+        else:
+            head = f"Theorem {self.theorem} ({self.law} law): " + (
+                "all conditions hold" if self.ok else f"{len(self.violated)} condition(s) violated")
+        lines = [head]
         for c in self.conditions:
-            mark = "info" if c.informational else ("holds" if c.holds else "VIOLATED")
+            mark = "info" if c.informational else ("n/a" if self.not_applicable else "holds" if c.holds
+                                                   else "VIOLATED")
             lines.append(f"  [{mark:>8}] {c.name}: {c.detail}")
         return "\n".join(lines)
 

@@ -45,10 +45,9 @@ from vsform.build import build_system
 from vsform.config.load import scenario_from_dict
 from vsform.config.realistic import Actuation
 from vsform.config.scenario import Scenario
+from vsform.core.closed_loop import robot_desired
 from vsform.core.law import (
     DynamicGains,
-    coupled_sum_local,
-    formation_law,
 )
 from vsform.core.tracking import tracking_error, tracking_error_rate
 from vsform.errors import VsformError
@@ -144,7 +143,9 @@ class RobotLaw:
         err = tracking_error(s[..., :3], d.x[:, i], d.y[:, i], d.theta[:, i])
         if not self.dynamic:
             return err[0, 0], None
-        rate = tracking_error_rate(err, s[..., 3], s[..., 4], d.v[:, i], d.omega[:, i])
+        vel = self.system.velocities(s)  # (29)'s state, or a plant's own
+        assert vel is not None
+        rate = tracking_error_rate(err, vel[..., 0], vel[..., 1], d.v[:, i], d.omega[:, i])
         return err[0, 0], rate[0, 0]
 
     def command(
@@ -159,22 +160,14 @@ class RobotLaw:
         ``pose_ages_j`` (M,) their ages [s]; then its wheels."""
         d = self.desired.at(k)
         i = self.i
-        sums = coupled_sum_local(self.c, self.gain[use], err, errors_j[use])[None, None, :]
-        v_d, w_d = d.v[:, i:i + 1], d.omega[:, i:i + 1]
+        u1, u2, _, _ = self.system.robot_law(  # (16)/(36), or the scenario's own law (vsform.core.extension)
+            i, float(self.control_t[k]), np.asarray(state, dtype=float), robot_desired(d, i), err, rate,
+            self.gain[use], errors_j[use], None if rates_j is None else rates_j[use])
         if not self.dynamic:
-            v_bar, omega_bar, _, _ = formation_law(v_d, w_d, sums)
-            v_bar, omega_bar = self._safe(state, own_age, poses_j, pose_ages_j, v_bar[0], omega_bar[0])
+            v_bar, omega_bar = self._safe(state, own_age, poses_j, pose_ages_j, u1[0], u2[0])
             wheel, body, sat = self.wheels.velocity_command(v_bar, omega_bar, self.saturation, self.quantise)
         else:
-            assert rate is not None and rates_j is not None
-            rate_sums = coupled_sum_local(self.c, self.gain[use], rate, rates_j[use])[None, None, :]
-            s = np.asarray(state, dtype=float)
-            _, _, force, torque = formation_law(
-                v_d, w_d, sums, dv_d=d.dv[:, i:i + 1], domega_d=d.domega[:, i:i + 1], rate_sums=rate_sums,
-                xe=np.array([[err[0]]]), v=s[3:4][None], omega=s[4:5][None], gains=self.dyn_gains,
-                mass=self.mass, inertia=self.inertia)
-            assert force is not None and torque is not None
-            f, tq = self._safe(state, own_age, poses_j, pose_ages_j, force[0], torque[0])
+            f, tq = self._safe(state, own_age, poses_j, pose_ages_j, u1[0], u2[0])
             wheel, body, sat = self.wheels.force_command(f, tq, self.saturation)
         has = bool(self.wheels.has_profile[0])
         return Command((float(body[0, 0]), float(body[0, 1])),

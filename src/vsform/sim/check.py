@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
 from vsform.build import build_system
 from vsform.config.scenario import Scenario
-from vsform.core.conditions import CheckReport, Condition, check_system
+from vsform.core.conditions import DECAY_NAME, CheckReport, Condition, check_system
 from vsform.errors import SimulationError
 from vsform.timebase import output_grid
 
@@ -48,4 +49,11 @@ def check(scenario: Scenario, n_samples: int | None = None, *, exact_eigenvalues
             "the theorems assume neighbours' errors are exchanged instantly; with delayed or lost messages "
             "(network:) the closed loop is a delay system they do not cover (docs/network.md)",
             {"network": True}, informational=True))
-    return check_system(system, t, notes, exact_eigenvalues=exact_eigenvalues, progress=progress)
+    report = check_system(system, t, notes, exact_eigenvalues=exact_eigenvalues, progress=progress)
+    if not system.is_paper:  # the theorems are about (16)/(36) on (10)/(29), nothing else
+        what = " and ".join(system.custom_parts())
+        eq = "(16) on the unicycle (10)" if scenario.law == "kinematic" else "(36) on the unicycle (29)"
+        kept = tuple(c for c in report.conditions if c.name != DECAY_NAME)  # an estimate for (16)/(36)
+        why = f"{what}: the theorem is about the paper's law {eq}; the conditions below are for information, none "
+        report = replace(report, conditions=kept, not_applicable=why + "is a verdict")
+    return report

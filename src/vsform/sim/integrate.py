@@ -12,7 +12,7 @@ from scipy.integrate import ODEintWarning, odeint, solve_ivp
 
 from vsform.core.closed_loop import System
 from vsform.engine.adaptive import MAX_JACOBIAN_STATE, FusedClosedLoop
-from vsform.errors import SimulationError
+from vsform.errors import ExtensionNotice, SimulationError
 
 
 @dataclass(frozen=True)
@@ -40,8 +40,11 @@ def integrate(
     shape = (1, n, k)
     next_report = [0.0]
     fused = None
-    if options.compiled:
+    if options.compiled and system.is_paper:
         fused = FusedClosedLoop.build(system, duration)
+    elif options.compiled:  # the compiled loop runs law (16)/(36) on (10)/(29) only: never a mix of two laws
+        warnings.warn(f"{' and '.join(system.custom_parts())}: not compiled, so the closed loop runs on "
+                      "System.evaluate (the reference path; slower)", ExtensionNotice, stacklevel=2)
     # Without a closed-form theta_vc the compiled closed loop integrates the virtual centre with the
     # robots (fused.n_vc extra states); otherwise it evaluates the reference's own quadrature.
     vc = fused.initial(system, np.zeros((n, k)))[n * k :] if fused is not None else np.zeros(0)
@@ -87,6 +90,8 @@ def integrate(
         stats["njev"] = stats.get("njev", 0) + int(getattr(sol, "njev", 0) or 0)
         stats["segments"] += 1
         stats["compiled"] = fused is not None
+        if not system.is_paper:
+            stats["closed_loop"] = system.custom_parts()
         if sol.status != 0:
             t_fail = float(sol.t[-1])
             raise SimulationError(f"the solver failed at t = {t_fail:g} s: {sol.message}{_diagnose(system, t_fail)}",

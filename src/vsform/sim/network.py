@@ -72,7 +72,7 @@ from vsform.build import Topology, topology_of
 from vsform.config.network import Channel, GilbertElliott, Network, TimeoutPolicy
 from vsform.config.resolve import selected_pairs
 from vsform.config.scenario import Scenario
-from vsform.core.closed_loop import Evaluation, System
+from vsform.core.closed_loop import Evaluation, System, robot_desired
 from vsform.core.formation import DesiredMotion
 from vsform.core.graph import Links, both_directions
 from vsform.core.law import coupled_sum_local, formation_law
@@ -408,22 +408,22 @@ class CoupledOverNetwork:
         err = tracking_error(state[..., :3], d.x, d.y, d.theta)  # (1, N, 3): what each robot computes of itself
         self._err[k] = err[0]
         if self._dynamic:
-            v_now, w_now = state[..., 3], state[..., 4]
+            vel = sysm.velocities(state)  # (29)'s state, or a plant's own (vsform.core.extension)
+            assert vel is not None
+            v_now, w_now = vel[..., 0], vel[..., 1]
             rate = tracking_error_rate(err, v_now, w_now, d.v, d.omega)
             self._rate[k] = rate[0]  # type: ignore[index]
         self._computed[k] = True
         use = self.in_use(k)
         src = np.maximum(self._deliveries.latest[:, k], 0)
         recv_err = self._err[src, self._links.sender]  # (L, 3) what each link's receiver holds
+        if sysm.control is not None:  # a law of the user's own: each robot's, from what it holds
+            return self._own_law(k, t, state, d, err, use, src, recv_err)
         sums = np.empty_like(err)
         for i, inc in enumerate(self._incoming):
             ls = inc[use[inc]]
             sums[0, i] = coupled_sum_local(self._c[i], self._link_gain[ls], err[0, i], recv_err[ls])
-        self._used += int(use.sum())
-        self._possible += int(self._coupled.active(k).sum())
-        age = self._deliveries.age(k)[use]
-        self._age_sum += float(age.sum())
-        self._age_n += int(age.size)
+        self._count(k, use)
         if not self._dynamic:
             v_bar, omega_bar, _, _ = formation_law(d.v, d.omega, sums)
             deriv = kinematic_unicycle(state, v_bar, omega_bar)
@@ -440,6 +440,38 @@ class CoupledOverNetwork:
         assert force is not None and torque is not None
         deriv = dynamic_unicycle(state, force, torque, sysm.mass, sysm.inertia)
         return Evaluation(d, err, rate, v_now, w_now, v_bar, omega_bar, force, torque, deriv)
+
+    def _own_law(self, k: int, t: float, state: np.ndarray, d: DesiredMotion, err: np.ndarray, use: np.ndarray,
+                 src: np.ndarray, recv_err: np.ndarray) -> Evaluation:
+        """A user's law (:meth:`System.robot_law`), robot by robot, on the messages it uses."""
+        sysm = self._system
+        rate = self._rate[k][None] if self._dynamic else None  # type: ignore[index]
+        recv_rate = self._rate[src, self._links.sender] if self._dynamic else None  # type: ignore[index]
+        out = np.empty((4, 1, sysm.n_robots))
+        for i, inc in enumerate(self._incoming):
+            ls = inc[use[inc]]
+            parts = sysm.robot_law(i, t, state[0, i], robot_desired(d, i), err[0, i],
+                                   None if rate is None else rate[0, i], self._link_gain[ls], recv_err[ls],
+                                   None if recv_rate is None else recv_rate[ls])
+            out[:, 0, i] = [p[0, 0] for p in parts]
+        self._count(k, use)
+        u1, u2, v_bar, omega_bar = out
+        if not self._dynamic:
+            deriv = kinematic_unicycle(state, u1, u2)
+            return Evaluation(d, err, tracking_error_rate(err, u1, u2, d.v, d.omega), u1, u2, u1, u2, None, None,
+                              deriv)
+        deriv = dynamic_unicycle(state, u1, u2, sysm.mass, sysm.inertia)
+        assert rate is not None
+        vel = sysm.velocities(state)
+        assert vel is not None
+        return Evaluation(d, err, rate, vel[..., 0], vel[..., 1], v_bar, omega_bar, u1, u2, deriv)
+
+    def _count(self, k: int, use: np.ndarray) -> None:
+        self._used += int(use.sum())
+        self._possible += int(self._coupled.active(k).sum())
+        age = self._deliveries.age(k)[use]
+        self._age_sum += float(age.sum())
+        self._age_n += int(age.size)
 
     def report(self) -> dict[str, object]:
         """Network counts for ``Result.info['network']``: messages, losses, how much coupling was in use."""

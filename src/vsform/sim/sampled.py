@@ -22,11 +22,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
+from scipy.integrate import solve_ivp
 
 from vsform.build import build_system
 from vsform.config.profiles import RobotProfile
 from vsform.config.scenario import Scenario
 from vsform.core.closed_loop import Evaluation, System
+from vsform.core.extension import Plant
 from vsform.core.formation import DesiredMotion, Formation
 from vsform.core.unicycle import advance_dynamic, advance_kinematic, dynamic_unicycle
 from vsform.errors import SimulationError
@@ -194,9 +196,52 @@ class IdealDynamicPlant(IdealKinematicPlant):
                 return
 
 
+class OwnPlant:
+    """A user's :class:`~vsform.core.extension.Plant` driven by the held inputs: its exact ``step`` over each
+    hold when it has one, else its :meth:`derivative` integrated by DOP853 at rtol 1e-10, atol 1e-12."""
+
+    def __init__(self, plant: Plant, initial: np.ndarray, name: str) -> None:
+        self._p, self._name = plant, name
+        self._x = np.array(initial, dtype=float)
+        self._u = np.zeros((self._x.shape[0], 2))
+        self._has_velocity = not (plant.input == "velocity" and plant.state_size == 3)
+
+    def state(self) -> np.ndarray:
+        return self._x.copy()
+
+    def velocity(self) -> np.ndarray:
+        return np.asarray(self._p.velocity(self._x), dtype=float).copy() if self._has_velocity else self._u.copy()
+
+    def applied(self) -> np.ndarray:
+        return self._u.copy()
+
+    def apply(self, body: np.ndarray, wheels: np.ndarray, mask: np.ndarray) -> None:
+        self._u[mask] = body[mask]
+
+    def advance(self, t0: float, t1: float) -> None:
+        if t1 <= t0:
+            return
+        step = getattr(self._p, "step", None)
+        if callable(step):
+            self._x = np.asarray(step(self._x, self._u.copy(), t1 - t0), dtype=float).reshape(self._x.shape)
+            return
+        shape, u = self._x.shape, self._u.copy()
+        sol = solve_ivp(lambda t, y: np.asarray(self._p.derivative(np.array([t]), y.reshape(shape), u)).ravel(),
+                        (t0, t1), self._x.ravel(), method="DOP853", rtol=1e-10, atol=1e-12)
+        if sol.status != 0:
+            raise SimulationError(f"the plant {self._name!r} could not be integrated over [{t0:g}, {t1:g}] s: "
+                                  f"{sol.message}", time=t0)
+        self._x = sol.y[:, -1].reshape(shape)
+
+    def jump(self, robot: int, delta: tuple[float, float, float]) -> None:
+        self._x[robot, :3] += np.asarray(delta)
+
+
 def make_plant(scenario: Scenario, system: System) -> PlantModel:
     """The plant of a scenario: ideal (10)/(29) (the dynamic one with the profiles' wheel speed limits)
     or MuJoCo (:mod:`vsform.sim.physics`)."""
+    if system.plant is not None:  # a plant of the user's own (vsform.core.extension)
+        return OwnPlant(system.plant, system.initial_state, system.plant_key)
     mass, inertia = true_mass_inertia(scenario, system)
     if scenario.plant.type == "mujoco":
         profiles = [p for p in robot_profiles(scenario) if p is not None]

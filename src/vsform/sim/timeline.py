@@ -196,7 +196,7 @@ class LawStage:
         if self._dynamic:
             assert ev.force is not None and ev.torque is not None
             return commands.issue(np.stack([ev.force[0], ev.torque[0]], axis=-1))
-        return commands.issue(np.stack([ev.v[0], ev.omega[0]], axis=-1))
+        return commands.issue(np.stack([ev.v_bar[0], ev.omega_bar[0]], axis=-1))  # (16): the law's (v, omega)
 
 
 class Actuate:

@@ -43,7 +43,7 @@ from vsform.config.scenario import Scenario
 from vsform.config.starter import STARTER_TOML, STARTER_YAML
 from vsform.core.conditions import CheckReport
 from vsform.core.metrics import decay, peak, segment_bounds
-from vsform.errors import ScenarioError, SimulationError
+from vsform.errors import ExtensionNotice, ScenarioError, SimulationError
 from vsform.io import atomic_path
 from vsform.result import Result, formation_index, load_result, tracking_error_norm
 from vsform.runtime.config import Faults
@@ -62,6 +62,7 @@ from vsform.studies.paper import run_paper
 from vsform.sweep import describe_plan, report_runs, run_sweep
 from vsform.version import __version__
 from vsform.views.animate import FORMATS, animate
+from vsform.views.metrics import metric_block
 from vsform.views.plot import standard_figures
 from vsform.views.report import REPORT_NAME, report_directory, write_report, write_sweep_report
 from vsform.views.style import figure_formats
@@ -92,6 +93,21 @@ def main(
     Start with `vsform new mine.yaml`, then `vsform check mine.yaml` and `vsform run mine.yaml`.
     """
     STATE["debug"] = debug
+    _one_line_notices()
+
+
+def _one_line_notices() -> None:
+    """A user's law or plant on the reference path (:class:`vsform.errors.ExtensionNotice`): one line on stderr."""
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):  # type: ignore[no-untyped-def]
+        if issubclass(category, ExtensionNotice):
+            say(str(message), "note")
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    if getattr(warnings.showwarning, "__name__", "") != "show":
+        warnings.showwarning = show
 
 
 def _note(text: str) -> None:
@@ -258,8 +274,12 @@ def _decay(t: Any, s: Any, t0: float, t1: float) -> dict[str, Any]:
             "decay_rate_per_s": d.rate, "time_to_1pct_of_peak_s": d.time_to_fraction}
 
 
-def run_summary(result: Any, report: Any, source: str, overrides: list[str], wall_s: float) -> dict[str, Any]:
-    """The metrics of a run (index (43), per-robot errors (14), decay estimates) and its check report."""
+def run_summary(result: Any, report: Any, source: str, overrides: list[str], wall_s: float,
+                failures: list[Any] | None = None) -> dict[str, Any]:
+    """The metrics of a run (index (43), per-robot errors (14), decay estimates, the scenario's own registered
+    metrics) and its check report. A registered metric that fails is kept as ``{"value": null, "error": ...}``
+    with its :class:`~vsform.views.metrics.MetricError` appended to ``failures`` (the run's other outputs are
+    written; the command then says so and exits 2); without ``failures`` it raises."""
     t = result.t
     index = formation_index(result)
     pos = tracking_error_norm(result)
@@ -284,6 +304,9 @@ def run_summary(result: Any, report: Any, source: str, overrides: list[str], wal
                             "peak_time_s": t_peak, "final": float(index[-1]),
                             "segments": segments},
         "robots": robots,
+        # the scenario's own registered metrics ({key: {value, unit, description}}; {} when it lists none):
+        # vsform.views.metrics.user_metrics, which the report and the sweep tables use too
+        "metrics": metric_block(result, failures=failures),
         "check": report.to_dict(),
         "solver": result.info.get("solver", {}),
         # the sampled loop's and the network's counters (frames dropped, commands lost or saturated,
@@ -381,6 +404,7 @@ def run_command(
         replacement = Replacement()
         failure: SimulationError | None = None
         result: Result | None = None
+        metric_failures: list[Any] = []
         with terminate_as_interrupt(), atomic_directory(target, force, RUN_OWNS, replacement, _note) as tmp:
             bar = LazyProgress(f"simulating {sc.name}")
             t0 = time.perf_counter()
@@ -408,7 +432,7 @@ def run_command(
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)  # figures of a diverged run
                     summary = {**outcome.summary_fields(), **run_summary(result, report, str(scenario), overrides,
-                                                                          wall)}
+                                                                          wall, metric_failures)}
                     _write_summary_and_views(tmp, result, report, summary, figures, html_report, formats)
         if result is not None:
             fi = formation_index(result)
@@ -418,10 +442,14 @@ def run_command(
         _report_outcome(outcome, report)
         _kept(replacement, target)
         tail = "" if outcome.exit_code == 0 else f' (outcome "{outcome.outcome}" in summary.json; exit 1)'
+        for exc in metric_failures:  # the user's metric code: named, its value null in summary.json
+            say(str(exc), "error")
+        if metric_failures:
+            tail += f" ({len(metric_failures)} run metric(s) failed: null in summary.json; exit 2)"
         out_console.print(f"wrote {target}/{tail}", highlight=False, soft_wrap=True)
         if failure is not None and STATE["debug"]:
             raise failure
-        return outcome.exit_code
+        return 2 if metric_failures else outcome.exit_code
 
     guarded(body)
 
@@ -739,7 +767,7 @@ def launch_command(
     """
 
     def body() -> int:
-
+        metric_failures: list[Any] = []
         if clock not in ("lockstep", "realtime"):
             raise ScenarioError(f"--clock: expected lockstep or realtime; got {clock!r}")
         overrides = list(set_ or [])
@@ -778,7 +806,7 @@ def launch_command(
             if outcome.interrupted:
                 verdict = replace(verdict, exit_code=130)
             summary = {**verdict.summary_fields(), **run_summary(result, report, str(scenario), overrides,
-                                                                 outcome.wall_s)}
+                                                                 outcome.wall_s, metric_failures)}
             summary["runtime"] = {"clock": clock, "run": outcome.run, "complete": outcome.complete,
                                   "interrupted": outcome.interrupted, "hub": outcome.hub,
                                   "returncodes": outcome.returncodes, "secure": outcome.secure}
@@ -793,8 +821,12 @@ def launch_command(
             _report_outcome(verdict, report)
         _kept(replacement, target)
         tail = "" if verdict.exit_code in (0, 130) else f' (outcome "{verdict.outcome}" in summary.json; exit 1)'
+        for exc in metric_failures:  # the user's metric code: named, its value null in summary.json
+            say(str(exc), "error")
+        if metric_failures and verdict.exit_code != 130:
+            tail += f" ({len(metric_failures)} run metric(s) failed: null in summary.json; exit 2)"
         out_console.print(f"wrote {target}/{tail}", highlight=False, soft_wrap=True)
-        return verdict.exit_code
+        return 2 if metric_failures and verdict.exit_code != 130 else verdict.exit_code
 
     guarded(body)
 

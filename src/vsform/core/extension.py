@@ -248,7 +248,7 @@ class Metric:
 
     Register it (:func:`vsform.register` / entry points in ``vsform.metrics``) and list its key in a
     scenario's ``metrics`` (or a sweep's); it is computed once per run by
-    :func:`vsform.views.report.run_metrics`.
+    :func:`vsform.views.metrics.user_metrics`.
     """
 
     unit: str = ""

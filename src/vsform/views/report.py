@@ -9,8 +9,10 @@ request when opened (plotly.js is embedded, ``include_plotlyjs=True``):
   play/pause;
 * the formation index I(t) of Eq. (43), each robot's position error ||(xe, ye)|| and heading error
   thetae of Eq. (14), with a time cursor driven by the same slider (a click on these plots moves it);
-* the check report of Theorem 3.1 / 3.2 (:func:`vsform.sim.check.check`), a few metrics and the
-  resolved scenario itself.
+* the check report of Theorem 3.1 / 3.2 (:func:`vsform.sim.check.check`), a few metrics, the scenario's
+  own registered metrics (``metrics: [KEY, ...]``: value, unit and description, computed by
+  :func:`vsform.views.metrics.user_metrics` or read from ``summary.json``, which holds the same values) and
+  the resolved scenario itself.
 
 A sweep's report (:func:`build_sweep_report`, :func:`write_sweep_report`) shows its metrics as small
 multiples (one row of panels per metric; the parameters as the x axis, colours, columns and line styles,
@@ -66,6 +68,7 @@ from vsform.views.figure import (
     virtual_centre,
 )
 from vsform.views.frames import frame_indices, structure_outline
+from vsform.views.metrics import metric_block, metric_keys
 from vsform.views.table import ID_COLUMNS, has_value, is_number, read_rows, read_table_roles, sweep_columns
 
 __all__ = [
@@ -166,6 +169,25 @@ def _metrics_table(metrics: Mapping[str, Any]) -> str:
     return f"<table><tr><th>quantity</th><th>value</th></tr>{rows}</table>"
 
 
+def _registered_table(block: Mapping[str, Mapping[str, Any]]) -> str:
+    """The scenario's own metrics: key, value (6 digits shown; the exact value in ``data-value``), unit,
+    description."""
+    def value(k: str, m: Mapping[str, Any]) -> str:
+        if m.get("value") is None:  # it failed in the run that wrote summary.json: say so, do not invent one
+            return f"<td class='failed'>{html.escape(str(m.get('error', 'not computed')))}</td>"
+        return (f"<td class='num' data-metric='{html.escape(str(k), quote=True)}' data-value='{float(m['value'])!r}'>"
+                f"{html.escape(format_value(float(m['value'])))}</td>")
+
+    rows = "".join(
+        f"<tr><td>{html.escape(str(k))}</td>{value(k, m)}"
+        f"<td>{html.escape(str(m.get('unit', '') or ''))}</td>"
+        f"<td>{html.escape(str(m.get('description', '') or ''))}</td></tr>"
+        for k, m in block.items()
+    )
+    return (f"<table id='run-metrics'><tr><th>metric</th><th>value</th><th>unit</th><th>description</th></tr>"
+            f"{rows}</table>")
+
+
 def run_metrics(result: Result, index: np.ndarray | None = None) -> dict[str, Any]:
     """A few numbers of a run for the report: I of Eq. (43) at the start, its peak and its end value;
     the largest position error ||(xe, ye)|| and heading error |thetae| of Eq. (14) at the end.
@@ -222,6 +244,7 @@ def build_report(
     *,
     metrics: Mapping[str, Any] | None = None,
     limits: ReportLimits | None = None,
+    registered: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """The HTML text of a run's report (see the module's docstring).
 
@@ -232,8 +255,12 @@ def build_report(
         (``summary.json``); None computes it from ``result.scenario``
     metrics : extra numbers to show (e.g. the ``metrics`` of ``summary.json``), name -> value
     limits : how much of a long run goes in (frames, points)
+    registered : the scenario's own metrics as ``summary.json``'s ``metrics`` block ({key: {value, unit,
+        description}}); None computes them (:func:`vsform.views.metrics.metric_block`, which raises a
+        one-line :class:`~vsform.views.metrics.MetricError` naming a metric that fails)
     """
     limits = limits or ReportLimits()
+    block = metric_block(result) if registered is None else registered
     index = formation_index(result)
     fig = report_figure(result, limits, index=index)
     frames = frame_indices(result.t, limits.max_frames,
@@ -272,6 +299,8 @@ def build_report(
         "<h2>Numbers</h2>",
         _metrics_table(numbers),
     ]
+    if block:
+        body += ["<h2>Run metrics</h2>", _registered_table(block)]
     if metrics:
         body += ["<h3>Metrics of the run (summary)</h3>", _metrics_table(dict(metrics))]
     body += ["<h2>Scenario (resolved; re-running it reproduces the run)</h2>",
@@ -306,18 +335,26 @@ def write_report(
     """Write ``directory/report.html`` for a run, atomically (temporary file, then rename).
 
     ``check_report``: as in :func:`build_report`; when None and ``directory/summary.json`` exists, the
-    check report and the metrics stored there are used; otherwise the check is computed.
+    check report and the metrics stored there are used; otherwise the check is computed. The scenario's
+    own metrics are those of ``summary.json``'s ``metrics`` block when it holds the scenario's keys (so a
+    metric registered only in the process that ran is still shown), else computed.
     Returns the path written.
     """
     directory = Path(directory)
-    if check_report is None or metrics is None:
+    try:
         summary = _read_summary(directory / "summary.json")
-        if summary is not None:
-            if check_report is None:
-                check_report = check_dict(summary)
-            if metrics is None:
-                metrics = _summary_metrics(summary)
-    text = build_report(result, check_report, metrics=metrics, limits=limits)
+    except ScenarioError:
+        if check_report is None or metrics is None:
+            raise
+        summary = None  # read only for the registered metrics' block: computed instead
+    registered = None
+    if summary is not None:
+        registered = _summary_block(summary, metric_keys(result))
+        if check_report is None:
+            check_report = check_dict(summary)
+        if metrics is None:
+            metrics = _summary_metrics(summary)
+    text = build_report(result, check_report, metrics=metrics, limits=limits, registered=registered)
     path = directory / REPORT_NAME
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
@@ -378,8 +415,29 @@ def _summary_metrics(summary: Mapping[str, Any]) -> dict[str, Any] | None:
                 out[key] = v
 
     inner = summary.get("metrics")
-    walk("", inner if isinstance(inner, Mapping) else summary)
+    if isinstance(inner, Mapping) and not _is_block(inner):  # an older summary's numbers, nested under metrics
+        walk("", inner)
+    else:  # the registered metrics' block (or none) is shown in its own table
+        walk("", {k: v for k, v in summary.items() if k != "metrics"})
     return out or None
+
+
+def _is_block(inner: Mapping[str, Any]) -> bool:
+    """Whether a summary's ``metrics`` is the block of the scenario's own metrics ({key: {value, ...}})."""
+    return all(isinstance(m, Mapping) and "value" in m for m in inner.values())
+
+
+def _summary_block(summary: Mapping[str, Any], keys: Sequence[str]) -> dict[str, dict[str, Any]] | None:
+    """The ``metrics`` block of a run's summary when it holds exactly ``keys`` (the scenario's), each with
+    a finite number or, for one that failed in that run, null with its ``error``; None otherwise (then the
+    report computes them)."""
+    inner = summary.get("metrics")
+    if not isinstance(inner, Mapping) or not _is_block(inner) or list(inner) != list(keys):
+        return None
+    if not all((is_number(m["value"]) and math.isfinite(m["value"])) or (m["value"] is None and "error" in m)
+               for m in inner.values()):
+        return None
+    return {str(k): dict(m) for k, m in inner.items()}
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -463,8 +521,9 @@ def write_sweep_report(
 
     For a CSV file in a sweep's output directory (``table.csv`` next to ``sweep.json``), the parameters
     and metrics not given are the sweep's own (:func:`vsform.views.table.read_table_roles`: ``case``, the
-    grid's and samples' keys; the metrics of :data:`vsform.views.table.METRICS` not NaN throughout the
-    table); for other tables they are guessed (:func:`vsform.views.table.sweep_columns`).
+    grid's and samples' keys; the metrics of :data:`vsform.views.table.METRICS` and the scenario's own
+    run metrics, those not NaN throughout the table); for other tables they are guessed
+    (:func:`vsform.views.table.sweep_columns`).
     """
     path = Path(path)
     if isinstance(rows, str | Path):

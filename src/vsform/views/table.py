@@ -1,8 +1,9 @@
 """Metric tables as the views read them: a sweep's CSV table as rows, and which of its columns are
 parameters and which metrics.
 
-The names of the metric columns of a vsform sweep's table (:data:`METRICS`) and the rule for its
-parameter columns (:func:`table_roles`) are here, below the sweep that writes them (:mod:`vsform.sweep`
+The names of the metric columns of a vsform sweep's table (:data:`METRICS`, then a column per run metric
+of the scenario's own, :func:`registered_metric_columns`) and the rule for its parameter columns
+(:func:`table_roles`) are here, below the sweep that writes them (:mod:`vsform.sweep`
 imports them), so that the sweep's report knows a sweep's table without importing the sweep: it reads the
 sweep as plain data from ``sweep.json``.
 """
@@ -12,7 +13,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeGuard
 
@@ -30,12 +31,50 @@ ID_COLUMNS = frozenset({"run", "run_id", "id", "index", "seed", "repeat", "statu
 which run, which repeat and seed, how it ended, which simulator made it)."""
 
 
-def table_roles(sweep: Mapping[str, Any]) -> tuple[list[str], list[str]]:
-    """(parameters, metrics): the columns of a sweep's table that it makes from its keys -- ``case``
-    (when the sweep has cases), the grid's keys, the samples' keys -- and :data:`METRICS`. The other
-    columns (``run``, ``run_id``, ``repeat``, ``seed``, ``status``, ``engine``) are bookkeeping.
+def registered_metric_columns(base: Mapping[str, Any] | None, given: Iterable[Any] = ()) -> list[str]:
+    """The columns of the run metrics of the scenario's own (registered, ``metrics: [KEY, ...]``) in a sweep's
+    table: the keys the base scenario lists, then those of each ``metrics`` list an override gives (the
+    sweep's ``set``, a case, a grid value: ``given``), each once, in that order.
 
-    ``sweep``: the sweep as plain data (:class:`vsform.sweep.Sweep` dumped to JSON, as in ``sweep.json``).
+    Raises
+    ------
+    ScenarioError
+        If a key is the name of a built-in column (:data:`METRICS`, :data:`ID_COLUMNS`).
+    """
+    lists = [(base or {}).get("metrics") or [], *given]
+    out: list[str] = []
+    for keys in lists:
+        for key in [keys] if isinstance(keys, str) else keys if isinstance(keys, list | tuple) else []:
+            key = str(key)
+            if key in METRICS or key.lower() in ID_COLUMNS:
+                raise ScenarioError(f"metrics: the run metric {key!r} has the name of a column of vsform's own in "
+                                    "a sweep's table; register it under another key")
+            if key not in out:
+                out.append(key)
+    return out
+
+
+def _sweep_metric_lists(sweep: Mapping[str, Any]) -> list[Any]:
+    """The ``metrics`` lists that a sweep's ``set``, ``cases`` and ``grid`` give (plain data)."""
+    found: list[Any] = []
+    for mapping in [sweep.get("set") or {}, *((sweep.get("cases") or {}).values())]:
+        if isinstance(mapping, Mapping) and "metrics" in mapping:
+            found.append(mapping["metrics"])
+    grid = sweep.get("grid") or {}
+    if isinstance(grid, Mapping) and isinstance(grid.get("metrics"), list):
+        found += grid["metrics"]
+    return found
+
+
+def table_roles(sweep: Mapping[str, Any], base: Mapping[str, Any] | None = None) -> tuple[list[str], list[str]]:
+    """(parameters, metrics): the columns of a sweep's table that it makes from its keys -- ``case``
+    (when the sweep has cases), the grid's keys, the samples' keys -- and :data:`METRICS` with the columns of
+    the scenario's own metrics (:func:`registered_metric_columns`). The other columns (``run``, ``run_id``,
+    ``repeat``, ``seed``, ``status``, ``engine``) are bookkeeping.
+
+    ``sweep``: the sweep as plain data (:class:`vsform.sweep.Sweep` dumped to JSON, as in ``sweep.json``);
+    ``base``: its base scenario's data (``sweep.json``'s ``base``; default: ``sweep['base']`` when it is a
+    mapping).
 
     Raises
     ------
@@ -50,7 +89,9 @@ def table_roles(sweep: Mapping[str, Any]) -> tuple[list[str], list[str]]:
         raise TypeError("a sweep's cases, grid and samples.keys are mappings")
     params = (["case"] if cases else []) + [str(k) for k in grid]
     params += [str(k) for k in keys if k not in params]
-    return params, list(METRICS)
+    if base is None and isinstance(sweep.get("base"), Mapping):
+        base = sweep["base"]
+    return params, [*METRICS, *registered_metric_columns(base, _sweep_metric_lists(sweep))]
 
 
 def read_table_roles(directory: str | Path) -> tuple[list[str], list[str]] | None:
@@ -61,7 +102,8 @@ def read_table_roles(directory: str | Path) -> tuple[list[str], list[str]] | Non
         sweep = data["sweep"]
         if not isinstance(sweep, Mapping) or "base" not in sweep:
             return None
-        return table_roles(sweep)
+        base = data.get("base")
+        return table_roles(sweep, base if isinstance(base, Mapping) else None)
     except (OSError, ValueError, KeyError, TypeError):
         return None
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from vsform.core import arith
 from vsform.engine import kernels
+from vsform.engine import order as memory_order
 from vsform.engine._jit import HAVE_NUMBA, max_threads, threads
 from vsform.engine.ensemble import Ensemble
 from vsform.engine.kernels import SIGNALS
@@ -52,6 +53,12 @@ class EngineOptions:
         core). An ensemble of at least as many members as threads is split by members, a big formation
         by robots (:func:`thread_plan`); too little work runs on one thread. The results are bit for bit
         the same for any number of threads. The numpy backend runs on one thread whatever this says.
+    order : 'auto', 'rcm', 'hilbert' or 'none'
+        The robots' internal numbering (memory order, :mod:`vsform.engine.order`): reverse
+        Cuthill-McKee of the graph, a Hilbert curve through the places at t = 0, or the user's own.
+        'auto': the user's below 4096 robots or where it is already local (rings, grids), else RCM.
+        Internal only: inputs are permuted before the kernels and the states back after them, and the
+        results are bit for bit those of 'none'.
     """
 
     step: float = 0.01
@@ -61,6 +68,7 @@ class EngineOptions:
     chunk_steps: int = 2048
     max_output_bytes: int = 32 * 2**20
     threads: int | None = None
+    order: memory_order.Order = "auto"
 
     def resolved_threads(self) -> int:
         """The threads asked for: ``threads``, or all of numba's pool; checked against the pool."""
@@ -224,16 +232,19 @@ def vc_signals(ensemble: Ensemble, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def place_signals(ensemble: Ensemble, t: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Places and their derivatives (G, n_t or 1, 8, N) and whether they vary in time."""
+def place_signals(ensemble: Ensemble, t: np.ndarray, order: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+    """Places and their derivatives (G, n_t or 1, 8, N) and whether they vary in time; with ``order``
+    (:mod:`vsform.engine.order`), robots in the internal numbering (robot r is the user's ``order[r]``)."""
     varies = any(f.places is None for f in ensemble.formations)
     n = ensemble.n_robots
     out = np.zeros((len(ensemble.formations), t.size if varies else 1, 8, n))
     for g, f in enumerate(ensemble.formations):
         if f.places is not None:
-            out[g, :, 0:2] = f.places.T
+            out[g, :, 0:2] = (f.places if order is None else f.places[order]).T
         else:
             p = f.shape(t)  # type: ignore[misc]  # (4, n_t, N, 2)
+            if order is not None:
+                p = p[:, :, order]
             out[g] = p.transpose(1, 0, 3, 2).reshape(t.size, 8, n)
     return out, varies
 
@@ -280,34 +291,46 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
     h = float(opt.step)
     if not h > 0:
         raise ScenarioError(f"engine.step: expected a positive step; got {h!r}")
+    # The memory order (vsform.engine.order): `ens` holds every per-robot array in the internal numbering;
+    # the user's `ensemble` keeps the formations (its places are permuted where they are evaluated) and
+    # the systems. Everything written to the sink or named in an error is in the user's numbering.
+    perm = memory_order.choose(ensemble, opt.order)
+    lay = memory_order.layout(ensemble, perm) if perm is not None else None
+    ens = lay.ensemble if lay is not None else ensemble
+
+    def user(a: np.ndarray, axis: int) -> np.ndarray:
+        return a if lay is None else lay.to_user(a, axis)
+
     n_total = _multiple(ensemble.duration, h, "the duration")
     out_step = opt.output_step if opt.output_step is not None else ensemble.output_step
     every = max(1, _multiple(out_step, h, "the output step"))
     jump_steps: dict[int, list] = {}
-    for j in ensemble.jumps:
+    for j in ens.jumps:
         jump_steps.setdefault(_multiple(j.time, h, f"the perturbation time of member {j.member + 1}"), []).append(j)
     t_out = output_times(ensemble.duration, out_step, n_total, every, h)
     n_out = t_out.size
-    B, N, K = ensemble.initial_state.shape
+    B, N, K = ens.initial_state.shape
     sink = sink if sink is not None else MemorySink()
     sink.open(n_out, (B, N, K))
     ok = False
     try:
-        z = ensemble.initial_state.astype(float, copy=True)
+        z = ens.initial_state.astype(float, copy=True)
         phi = initial_phase(ensemble)
+        if lay is not None:
+            phi = np.ascontiguousarray(lay.to_internal(phi, 1))
         status = np.zeros(B, dtype=np.int64)
         status_info = np.zeros((B, 2))
         for j in jump_steps.get(0, []):
             z[j.member, j.robot, :3] += j.delta
-        sink.write(0, z[None])
-        dynamic, hold = ensemble.law == "dynamic", opt.law_evaluation == "hold"
+        sink.write(0, user(z[None], 2))
+        dynamic, hold = ens.law == "dynamic", opt.law_evaluation == "hold"
         if opt.law_evaluation not in ("stage", "hold"):
             raise ScenarioError(f"engine.law_evaluation: expected stage or hold; got {opt.law_evaluation!r}")
         stepper = None
         if backend == "numpy":
-            stepper = NumpyStepper(ensemble.indptr, ensemble.indices, ensemble.coupling, ensemble.dynamic_gains,
-                                   ensemble.mass, ensemble.inertia, ensemble.form_of, dynamic, hold,
-                                   ensemble.min_speed)
+            stepper = NumpyStepper(ens.indptr, ens.indices, ens.coupling, ens.dynamic_gains,
+                                   ens.mass, ens.inertia, ens.form_of, dynamic, hold,
+                                   ens.min_speed)
         plan, parts = thread_plan(opt.resolved_threads() if backend == "numba" else 1, B, N)
         per_out = max(1, B * N * K * 8)
         outs_per_chunk = max(1, opt.max_output_bytes // per_out)
@@ -318,14 +341,14 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
             s1 = min(s1, s0 + max(1, opt.chunk_steps), (s0 // every + outs_per_chunk) * every)
             n = s1 - s0
             t = (2 * s0 + np.arange(2 * n + 1)) * (0.5 * h)
-            sig = np.ascontiguousarray(vc_signals(ensemble, t))
-            place, varies = place_signals(ensemble, t)
+            sig = np.ascontiguousarray(vc_signals(ens, t))
+            place, varies = place_signals(ensemble, t, None if lay is None else lay.order)
             out_base = s0 // every + 1
             buf = np.empty((s1 // every - s0 // every, B, N, K))
             if stepper is None:
-                args = (n, s0, h, every, out_base, sig, place, varies, ensemble.form_of,
-                        ensemble.indptr, ensemble.indices, ensemble.coupling, ensemble.dynamic_gains,
-                        ensemble.mass, ensemble.inertia, dynamic, hold, ensemble.min_speed,
+                args = (n, s0, h, every, out_base, sig, place, varies, ens.form_of,
+                        ens.indptr, ens.indices, ens.coupling, ens.dynamic_gains,
+                        ens.mass, ens.inertia, dynamic, hold, ens.min_speed,
                         z, phi, buf, status, status_info)
                 if plan == "serial":
                     kernels.rk4_block(*args)
@@ -338,15 +361,17 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
             if status.any():
                 b = int(np.flatnonzero(status)[0])
                 tb, ib = status_info[b]
+                robot = int(ib) if lay is None else _first_singular_user(
+                    ens, lay.order, b, int(ib), float(tb), s0, h, sig, place, varies)
                 who = f"member {b + 1}, " if B > 1 else ""
                 raise SimulationError(
-                    f"{who}the desired speed v_d of robot {int(ib) + 1} vanishes at t = {tb:g} s: "
+                    f"{who}the desired speed v_d of robot {robot + 1} vanishes at t = {tb:g} s: "
                     "Eq. (13) is singular there (the theorems assume v_d != 0)",
-                    time=float(tb), robot=int(ib) + 1,
+                    time=float(tb), robot=robot + 1,
                 )
             bad = ~np.isfinite(z)
             if bad.any():
-                b, i, _ = np.argwhere(bad)[0]
+                b, i, _ = np.argwhere(user(bad, 1))[0]
                 who = f"member {b + 1}, " if B > 1 else ""
                 raise SimulationError(
                     f"{who}the simulation diverged: the state of robot {i + 1} is not finite by t = {s1 * h:g} s",
@@ -357,13 +382,37 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
             if s1 % every == 0 and buf.shape[0]:
                 buf[-1] = z
             if buf.shape[0]:
-                sink.write(out_base, buf)
+                sink.write(out_base, user(buf, 2))
             s0 = s1
         if n_total % every:  # the duration is not on the decimated grid: its final state is the last sample
-            sink.write(n_out - 1, z[None])
+            sink.write(n_out - 1, user(z[None], 2))
         ok = True
     finally:
         states = sink.close(ok)
     info = {"engine": backend, "step": h, "law_evaluation": opt.law_evaluation, "steps": n_total,
             "robot_steps": n_total * B * N}
     return EngineOutput(t=t_out, state=states, law=ensemble.law, info=info)  # type: ignore[arg-type]
+
+
+def _first_singular_user(
+    ens: Ensemble, order: np.ndarray, b: int, internal: int, tb: float, s0: int, h: float, sig: np.ndarray,
+    place: np.ndarray, varies: bool,
+) -> int:
+    """The robot (the user's 0-based index) that an unpermuted run names where member b's desired speed
+    vanishes at stage time tb: the first *in the user's numbering* whose v_d is below the least speed. The
+    kernels name the first in the internal numbering (``internal``); the desired speeds depend on the VC
+    and the places only, so they are recomputed here for the stage (:func:`vsform.core.arith.desired_velocity`,
+    the kernels' arithmetic, on arrays)."""
+    found = int(order[internal])
+    ts = round((tb - s0 * h) / (0.5 * h))
+    if not 0 <= ts < sig.shape[1]:
+        return found
+    g = int(ens.form_of[b])
+    sg = sig[g, ts]
+    P = place[g, ts if varies else 0]
+    _, _, dx, dy, ddx, ddy, dddx, dddy, _, _ = arith.desired_motion(
+        *(sg[k] for k in (0, 1, 2, 3, 4, 5, 6, 7, 9, 10, 11, 12, 13, 14, 15)), *P, False)
+    with np.errstate(all="ignore"):
+        v_d = arith.desired_velocity(dx, dy, ddx, ddy, dddx, dddy, False)[0]
+    singular = order[np.flatnonzero(~(np.asarray(v_d) >= ens.min_speed))]
+    return int(min(found, int(singular.min()))) if singular.size else found

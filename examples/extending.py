@@ -14,6 +14,8 @@ then runs the paper's Section-4 triangle with them and prints what changed.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 import vsform
@@ -38,6 +40,15 @@ class VdCosLaw(vsform.Law):
         v = d.v * np.cos(ctx.error[..., 2]) + s[..., 0] - d.omega * s[..., 1]
         omega = np.clip(d.omega + s[..., 2], -self.omega_max, self.omega_max)
         return v, omega
+
+    @staticmethod
+    def pointwise(p, v_d, omega_d, sx, sy, st, xe, ye, the):  # type: ignore[no-untyped-def]
+        """The same law for one robot in plain arithmetic: vsform.simulate compiles it (numba)."""
+        v = v_d * math.cos(the) + sx - omega_d * sy
+        return v, min(max(omega_d + st, -p[0]), p[0])
+
+    def pointwise_parameters(self) -> list[float]:
+        return [self.omega_max]
 
 
 class ActuatorLag(vsform.Plant):

@@ -426,3 +426,33 @@ def test_a_plant_with_a_wrong_initial_state_is_named():
     vsform.register(registry.PLANTS, "t-short", Short, replace=True)
     with pytest.raises(ScenarioError, match=r"initial_state returned shape \(3, 3\); expected \(3, 4\)"):
         build_system(_sc(triangle_dict(duration=1.0), plant="t-short"))
+
+
+# ------------------------------------------------------------------------------ a compiled user law (item 3)
+def test_a_pointwise_law_is_compiled_and_equals_its_reference_path():
+    pytest.importorskip("numba")
+    from vsform.engine.adaptive import FusedClosedLoop
+
+    d = triangle_dict(duration=6.0)
+    sc = _sc(d, controller={"type": "vd-cos", "parameters": {"omega_max": 0.8}})
+    system = build_system(sc)
+    fused = FusedClosedLoop.build(system, sc.duration)
+    assert fused is not None and fused.user is not None and not fused.has_jacobian
+    rng = np.random.default_rng(5)
+    for t in (0.0, 1.3, 4.9):  # the compiled right-hand side is System.evaluate's, state by state
+        z = system.initial_state + rng.normal(scale=0.5, size=system.initial_state.shape)
+        want = system.evaluate(np.array([t]), z[None]).derivative.ravel()
+        assert np.allclose(fused.rhs(t, z.ravel()), want, rtol=0, atol=1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ExtensionNotice)  # compiled: no notice
+        fast = vsform.simulate(sc, options=SolverOptions("DOP853", 1e-10, 1e-10, compiled=True))
+    slow = _run(sc)
+    assert fast.info["solver"]["compiled"] is True and "estimated" in fast.info["solver"]["jacobian"]
+    assert np.max(np.abs(fast.pose - slow.pose)) < 1e-8
+
+
+def test_a_law_without_a_pointwise_form_is_not_compiled():
+    from vsform.engine.adaptive import FusedClosedLoop, compilable_law
+
+    system = build_system(_sc(triangle_dict(duration=2.0), controller="t-clipped"))
+    assert compilable_law(system) is None and FusedClosedLoop.build(system, 2.0) is None

@@ -144,6 +144,9 @@ def refresh() -> None:
     """Read the installed entry points again (after installing a package in a running process)."""
     global _entry_points
     _entry_points = None
+    for group in GROUPS:  # entries loaded from entry points are looked up again (the package may have changed)
+        for key in [k for k, e in _registered[group].items() if e.origin == "entry point"]:
+            del _registered[group][key]
 
 
 def _parameter_model(factory: Callable[..., Any], name: str) -> type[pydantic.BaseModel] | None:

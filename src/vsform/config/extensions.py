@@ -125,3 +125,18 @@ def check_extensions(sc: Scenario) -> None:
         _fail("reference.type", f"the reference {sc.reference.type!r} built a {type(ref).__name__}; expected a "
               "vsform.core.reference.Reference (sample(t) -> ReferenceSample)")
     make_metrics(sc.metrics)
+
+
+def named_extensions(sc: Scenario) -> list[tuple[str, str, str]]:
+    """(field, registry group, key) of every law, plant, reference and metric of your own that ``sc`` names:
+    ``controller``, ``plant.type``, ``reference.type``, ``metrics[k]`` (what a process that starts others
+    -- a sweep's pool, ``vsform launch`` -- must be able to hand them)."""
+    out = []
+    if sc.controller is not None:
+        out.append(("controller", registry.LAWS, sc.controller.type))
+    if sc.plant.type not in registry.RESERVED[registry.PLANTS]:
+        out.append(("plant.type", registry.PLANTS, sc.plant.type))
+    if isinstance(sc.reference, RegisteredCentre):
+        out.append(("reference.type", registry.REFERENCES, sc.reference.type))
+    out += [(f"metrics[{k + 1}]", registry.METRICS, key) for k, key in enumerate(sc.metrics)]
+    return out

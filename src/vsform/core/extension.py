@@ -152,6 +152,18 @@ class Law:
     """'kinematic': returns (v, omega) for the unicycle (10); 'dynamic': returns (F, tau) for (29)."""
     name: str = ""
     """How reports name it (default: the registered key)."""
+    pointwise: ClassVar[Any] = None
+    """Optional, kinematic laws: the law for one robot as plain scalar arithmetic, the form of
+    :func:`vsform.core.arith.formation_velocities` -- a static method
+    ``pointwise(p, v_d, omega_d, sx, sy, st, xe, ye, the) -> (v, omega)`` with ``p`` the float array of
+    :meth:`pointwise_parameters`, (sx, sy, st) the robot's coupled sums and (xe, ye, the) its error (14).
+    With it (and numba) :func:`vsform.simulate` compiles the law into its closed loop instead of running
+    :meth:`__call__` on the reference path; the solver then estimates the Jacobian itself (the exact one
+    is (16)'s). It must compute what :meth:`__call__` computes: the tests of the example check both."""
+
+    def pointwise_parameters(self) -> Any:
+        """The parameters :attr:`pointwise` reads, as a sequence of floats (default: none)."""
+        return ()
 
     def __call__(self, ctx: LawContext) -> tuple[np.ndarray, ...]:
         """The inputs of every robot of ``ctx``: (v, omega) [m/s, rad/s], each (n_t, N) -- or, dynamic,

@@ -49,6 +49,14 @@ def njit(func: F) -> F:
     return _numba.njit(cache=True, error_model="numpy", nogil=True)(func)  # type: ignore[return-value]
 
 
+def njit_nocache(func: F) -> F:
+    """As :func:`njit`, without the on-disk cache: for kernels made at run time (a closure over a user's
+    function, :func:`vsform.engine.adaptive.user_kernel`), which numba cannot cache."""
+    if _numba is None:
+        return func
+    return _numba.njit(cache=False, error_model="numpy", nogil=True)(func)  # type: ignore[return-value]
+
+
 def jitable(func: F) -> F:
     """Register a plain Python function so that numba compiles it, inlined, where compiled code calls it.
 

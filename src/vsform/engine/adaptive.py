@@ -43,7 +43,7 @@ import numpy as np
 from vsform.core import arith
 from vsform.core.closed_loop import System
 from vsform.core.reference import PathReference, UnicycleReference
-from vsform.engine._jit import HAVE_NUMBA, njit
+from vsform.engine._jit import HAVE_NUMBA, njit, njit_inline, njit_nocache
 from vsform.engine.ensemble import csr_pattern, pattern_values
 from vsform.engine.fastmath import sincos
 from vsform.engine.kernels import TWO_PI, coupled, dynamic_law, errors_stage, kinematic_law
@@ -114,12 +114,11 @@ def _vc_position(t: float, fp: np.ndarray, ip: np.ndarray) -> tuple[float, float
 
 
 @njit
-def fused_closed_loop(
-    t: float, y: np.ndarray, fp: np.ndarray, ip: np.ndarray, dy: np.ndarray, jac: np.ndarray, want_jac: bool
-) -> None:
-    """Right-hand side dy = f(t, y) of the closed loop and, with ``want_jac``, its Jacobian df/dy.
-
-    y = (robot states row by row, (N, K) flattened; then the virtual-centre states, if any).
+def closed_loop_stage(t: float, y: np.ndarray, fp: np.ndarray, ip: np.ndarray) -> tuple:
+    """What every law reads at (t, y): the virtual centre's signals, the places, the robots' states, the
+    desired motion (12)-(13) and its trigonometry, the errors (14) and their rates (15)/(33) (dynamic), and
+    their coupled sums (18)-(20). Returns (P, Z, DES, TRIG, E, R, S, RS, v, c, s, w): the arrays of
+    :mod:`.kernels`, and the centre's speed v, heading cos/sin c, s and turn rate w (for its own state).
     """
     n = ip[_H_N]
     k_state = ip[_H_K]
@@ -213,29 +212,56 @@ def fused_closed_loop(
     R = np.zeros((3, n))
     S = np.empty((3, n))
     RS = np.zeros((3, n))
-    D = np.empty((k_state, n))
-    HELD = np.empty((2, n))
     errors_stage(sig, P, const_place, Z, dynamic, phi_ref, phi, DES, TRIG, E, R)
+    indptr = _iblock(ip, I_INDPTR)
+    indices = _iblock(ip, I_INDICES)
+    C = _fblock(fp, ip, F_C).reshape(3, indices.size)
+    coupled(indptr, indices, C, E, S)
+    if dynamic:
+        coupled(indptr, indices, C, R, RS)
+    return P, Z, DES, TRIG, E, R, S, RS, v, c, s, w
+
+
+@njit
+def vc_derivative(dy: np.ndarray, n_rob: int, n_vc: int, v: float, c: float, s: float, w: float) -> None:
+    """The virtual centre's own state (44), when it is integrated with the robots: (v cos, v sin, w)."""
+    if n_vc > 0:
+        dy[n_rob] = v * c
+        dy[n_rob + 1] = v * s
+        if n_vc == 3:
+            dy[n_rob + 2] = w
+
+
+@njit
+def fused_closed_loop(
+    t: float, y: np.ndarray, fp: np.ndarray, ip: np.ndarray, dy: np.ndarray, jac: np.ndarray, want_jac: bool
+) -> None:
+    """Right-hand side dy = f(t, y) of the closed loop and, with ``want_jac``, its Jacobian df/dy.
+
+    y = (robot states row by row, (N, K) flattened; then the virtual-centre states, if any).
+    """
+    n = ip[_H_N]
+    k_state = ip[_H_K]
+    n_vc = ip[_H_NVC]
+    dynamic = ip[_H_DYN] == 1
+    n_rob = n * k_state
+    P, Z, DES, TRIG, E, _R, S, RS, v, c, s, w = closed_loop_stage(t, y, fp, ip)
     indptr = _iblock(ip, I_INDPTR)
     indices = _iblock(ip, I_INDICES)
     C = _fblock(fp, ip, F_C).reshape(3, indices.size)
     dyn = _fblock(fp, ip, F_DYN).reshape(3, n)
     mass = _fblock(fp, ip, F_MASS)
     inertia = _fblock(fp, ip, F_INERTIA)
-    coupled(indptr, indices, C, E, S)
+    D = np.empty((k_state, n))
+    HELD = np.empty((2, n))
     if dynamic:
-        coupled(indptr, indices, C, R, RS)
         dynamic_law(DES, E, S, RS, TRIG, Z, dyn, mass, inertia, D, HELD)
     else:
         kinematic_law(DES, S, TRIG, D, HELD)
     for i in range(n):
         for q in range(k_state):
             dy[i * k_state + q] = D[q, i]
-    if n_vc > 0:
-        dy[n_rob] = v * c
-        dy[n_rob + 1] = v * s
-        if n_vc == 3:
-            dy[n_rob + 2] = w
+    vc_derivative(dy, n_rob, n_vc, v, c, s, w)
     if not want_jac:
         return
     # ---- Jacobian, by the chain rule: df_i/dy = sum_j (df_i/de_j, df_i/dr_j) (de_j/dy, dr_j/dy).
@@ -327,6 +353,54 @@ def fused_closed_loop(
         jac[n_rob + 1, n_rob + 2] = v * c
 
 
+_USER_KERNELS: dict[object, object] = {}
+
+
+def user_kernel(pointwise: object) -> object:
+    """The compiled right-hand side of the closed loop with a user's kinematic law in place of (16).
+
+    ``pointwise(p, v_d, omega_d, sx, sy, st, xe, ye, the) -> (v, omega)`` is the law's own plain
+    arithmetic for one robot (the form of :func:`vsform.core.arith.formation_velocities`): ``p`` its
+    parameters (a float array), (sx, sy, st) its coupled sums (18)-(20), (xe, ye, the) its error (14).
+    Everything else -- centre, desired motion, errors, sums, the model (10) -- is :func:`closed_loop_stage`,
+    the paper path's own. Compiled once per law function (not cached on disk: a closure over it).
+    """
+    kernel = _USER_KERNELS.get(pointwise)
+    if kernel is not None:
+        return kernel
+    law = njit_inline(pointwise)  # type: ignore[arg-type]
+
+    @njit_nocache
+    def rhs(t: float, y: np.ndarray, fp: np.ndarray, ip: np.ndarray, p: np.ndarray, dy: np.ndarray) -> None:
+        n = ip[_H_N]
+        n_vc = ip[_H_NVC]
+        _P, _Z, DES, TRIG, E, _R, S, _RS, v, c, s, w = closed_loop_stage(t, y, fp, ip)
+        for i in range(n):
+            vi, wi = law(p, DES[0, i], DES[1, i], S[0, i], S[1, i], S[2, i], E[0, i], E[1, i], E[2, i])
+            dy[3 * i] = vi * TRIG[1, i]
+            dy[3 * i + 1] = vi * TRIG[0, i]
+            dy[3 * i + 2] = wi
+        vc_derivative(dy, 3 * n, n_vc, v, c, s, w)
+
+    _USER_KERNELS[pointwise] = rhs
+    return rhs
+
+
+def compilable_law(system: System) -> tuple[object, np.ndarray] | None:
+    """(the law's ``pointwise`` function, its parameters) when the compiled loop can run a system's user law:
+    a kinematic :class:`~vsform.core.extension.Law` with a ``pointwise`` form, on the unicycle (10), with
+    :meth:`System.evaluate` not overridden; None otherwise."""
+    law = system.control
+    if (law is None or system.plant is not None or system.law != "kinematic" or type(system).evaluate is not
+            System.evaluate):
+        return None
+    pointwise = getattr(law, "pointwise", None)
+    if pointwise is None:
+        return None
+    params = np.asarray(law.pointwise_parameters() if hasattr(law, "pointwise_parameters") else (), dtype=float)
+    return pointwise, params.reshape(-1)
+
+
 @dataclass(frozen=True)
 class FusedClosedLoop:
     """The closed loop of a :class:`~vsform.core.closed_loop.System` as one compiled function of (t, y).
@@ -341,6 +415,13 @@ class FusedClosedLoop:
     n_vc: int
     fp: np.ndarray
     ip: np.ndarray
+    user: object = None  # a user's compiled kinematic law (:func:`user_kernel`), else (16)
+    user_parameters: np.ndarray | None = None
+
+    @property
+    def has_jacobian(self) -> bool:
+        """The exact Jacobian is that of (16)/(36): a user's law has none (the solver estimates its own)."""
+        return self.user is None
 
     @property
     def size(self) -> int:
@@ -353,6 +434,9 @@ class FusedClosedLoop:
             return None
 
         assert isinstance(system, System)
+        user = compilable_law(system)
+        if not system.is_paper and user is None:
+            return None
         f = system.formation
         ref = f.reference
         n = system.n_robots
@@ -418,6 +502,8 @@ class FusedClosedLoop:
             ip[slot], ip[slot + 1] = fpos, blk.size
             fpos += blk.size
         fp = np.concatenate(fblocks).astype(float)
+        if user is not None:
+            return cls(n, system.state_size, n_vc, fp, ip, user_kernel(user[0]), user[1])
         return cls(n, system.state_size, n_vc, fp, ip)
 
     def initial(self, system: object, state: np.ndarray) -> np.ndarray:
@@ -430,11 +516,16 @@ class FusedClosedLoop:
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         """dy/dt at (t, y)."""
         out = np.empty(self.size)
+        if self.user is not None:
+            self.user(float(t), y, self.fp, self.ip, self.user_parameters, out)  # type: ignore[operator]
+            return out
         fused_closed_loop(float(t), y, self.fp, self.ip, out, _NO_JAC, False)
         return out
 
     def jacobian(self, t: float, y: np.ndarray) -> np.ndarray:
-        """The exact Jacobian df/dy at (t, y), dense (size, size)."""
+        """The exact Jacobian df/dy at (t, y), dense (size, size) -- of (16)/(36) only (:attr:`has_jacobian`)."""
+        if self.user is not None:
+            raise NotImplementedError("a user's compiled law has no exact Jacobian; the solver estimates its own")
         out = np.empty(self.size)
         jac = np.empty((self.size, self.size))
         fused_closed_loop(float(t), y, self.fp, self.ip, out, jac, True)

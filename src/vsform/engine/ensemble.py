@@ -229,11 +229,13 @@ class Ensemble:
 
 ENGINE_SCENARIO_KEYS = frozenset(
     {"name", "description", "seed", "duration", "output_step", "law", "tracking_only", "reference", "defaults",
-     "robots", "graph", "perturbations", "integrator"}
+     "robots", "graph", "perturbations", "integrator", "metrics"}
 )
 """Keys of :class:`~vsform.config.scenario.Scenario` the engine implements (``integrator``: the adaptive solver's
-settings, replaced by the engine's own step; ``seed``: where the graph draws from it). Any other key must
-keep its default (``plant``: the ideal plant without mass or inertia of its own)."""
+settings, replaced by the engine's own step; ``seed``: where the graph draws from it; ``metrics``: run metrics
+of your own, computed from a run's outputs, which leave the dynamics as they are). Any other key must keep
+its default (``plant``: the ideal plant without mass or inertia of its own; ``reference``: a unicycle (44) or
+a path (45)-(46), not a registered one)."""
 ENGINE_ROBOT_KEYS = frozenset({"name", "pose", "place", "gains", "mass", "inertia", "velocity"})
 """Keys of a robot (and of ``defaults``) the engine implements; any other must keep its default."""
 
@@ -245,6 +247,10 @@ _WHAT = {
     "leader_follower": "the leader-follower baseline (vsform.sim.baselines)",
     "profile": "robot profiles (wheel limits, steppers; vsform.realistic)",
     "plant": "a plant other than the ideal model (10)/(29) with the law's own mass and inertia",
+    "controller": "a control law of your own (vsform.core.extension; run it with the adaptive or sampled path)",
+    "registered plant": "a plant of your own (vsform.core.extension; run it with the adaptive or sampled path)",
+    "registered reference": "a virtual centre of your own (vsform.core.reference.Reference: members would share "
+                            "one centre whatever its parameters; run it with the adaptive or sampled path)",
 }
 
 
@@ -265,11 +271,16 @@ def unsupported_features(sc: Scenario) -> list[tuple[str, str, Any]]:
     ``sample_period``, ``sensing``, ``actuation``, ``network``, ``leader_follower``, robot profiles,
     ``plant: mujoco`` or a plant mass/inertia of its own, nor any key added to the schema later that it
     has not learnt (keys outside :data:`ENGINE_SCENARIO_KEYS`, :data:`ENGINE_ROBOT_KEYS` that are set).
+    Nor the extension points of :mod:`vsform.core.extension` (issue 17): a ``controller`` of your own, a
+    registered ``plant.type`` or ``reference.type`` -- its kernels run only the paper's law (16)/(36).
     """
     found = _changed(sc, ENGINE_SCENARIO_KEYS | {"plant"}, "")
+    ref_type = getattr(sc.reference, "type", None)
+    if ref_type not in ("unicycle", "path"):  # a registered Reference (vsform.registry)
+        found.append(("reference.type", "registered reference", ref_type))
     plant = sc.plant
     if plant.type != "ideal":
-        found.append(("plant.type", "plant", plant.type))
+        found.append(("plant.type", "plant" if plant.type == "mujoco" else "registered plant", plant.type))
     for key in ("mass", "inertia"):
         if getattr(plant, key) is not None:
             found.append((f"plant.{key}", "plant", getattr(plant, key)))
@@ -296,10 +307,11 @@ def check_supported(sc: Scenario, member: int | None = None) -> None:
 
 
 def formation_key(system: System) -> tuple:
-    """What makes two systems' desired motions equal: the virtual centre and the place expressions."""
+    """What makes two systems' desired motions equal: the virtual centre and the places, by the shape's own
+    key (:meth:`vsform.core.formation.Shape.key`: the constant coordinates' values and the other coordinates'
+    expressions; O(N) in numpy, no function per robot)."""
     f = system.formation
-    places = tuple((str(fx.expr), str(fy.expr)) for fx, fy in f.shape.funcs)
-    return (type(f.reference).__name__, f.reference.describe(), places)
+    return (type(f.reference).__name__, f.reference.describe(), f.shape.key())
 
 
 def csr_pattern(graph: Graph) -> tuple[np.ndarray, np.ndarray]:

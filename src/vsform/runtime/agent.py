@@ -339,10 +339,9 @@ class Agent:
                 self._bad("malformed", f"pose of instant {msg.k} at t = {msg.t:g} s; instant {msg.k} is at "
                                        f"{self.law.control_t[msg.k]:g} s")
                 return
-            width = 5 if self.law.dynamic else 3
+            width = self.law.system.state_size  # (10): 3, (29): 5, a plant of the user's own: its state_size
             if msg.state is not None and len(msg.state) != width:
-                law = "dynamic" if self.law.dynamic else "kinematic"
-                self._bad("malformed", f"pose of {len(msg.state)} numbers; the {law} law needs {width}")
+                self._bad("malformed", f"pose of {len(msg.state)} numbers; this robot's state has {width}")
                 return
             self.poses.append(msg)
             return

@@ -56,6 +56,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from vsform import registry
+from vsform.config.extensions import named_extensions
 from vsform.config.scenario import Scenario
 from vsform.errors import CommunicationError, ScenarioError, SimulationError
 from vsform.io import atomic_path, umask
@@ -154,6 +156,7 @@ def check_launchable(sc: Scenario, options: LaunchOptions) -> None:
     if sc.leader_follower is not None:
         raise ScenarioError("leader_follower: the runtime runs the coupled law (16)/(36); the leader-follower "
                             "baseline runs only in the simulator")
+    check_extensions_installed(sc)
     n = sc.n_robots
     for name, robots in (("--remote", options.remote), ("--kill", tuple(options.faults.kill)),
                          ("--join", tuple(options.faults.join))):
@@ -181,6 +184,35 @@ def check_launchable(sc: Scenario, options: LaunchOptions) -> None:
     if not options.insecure and not sec.HAVE_CRYPTOGRAPHY:  # pragma: no cover - depends on the installation
         raise ScenarioError("an authenticated launch needs the cryptography package: pip install 'vsform[runtime]' "
                             "(or pass --insecure)")
+
+
+def check_extensions_installed(sc: Scenario) -> None:
+    """Refuse a law, plant, reference or metric of your own that the launched processes cannot find (issue 17).
+
+    Every agent, the world and the recorder is a process of its own that reads the scenario again and
+    builds it (:func:`vsform.build.build_system`): it finds what an installed package declares as an entry
+    point (origin ``"entry point"``, :mod:`vsform.registry`), never what :func:`vsform.register` added to
+    this process only (origin ``"python"``). Such a key would make every process fail its validation, so it
+    is refused here, before anything starts (a ``--remote`` agent's machine needs the package installed
+    too). With an entry point the agents run the law and the world the
+    plant (:meth:`vsform.core.closed_loop.System.robot_law`, :func:`vsform.sim.sampled.make_plant`), a
+    robot's state being the plant's ``state_size`` numbers.
+
+    Raises
+    ------
+    ScenarioError
+        ``FIELD: KEY ...``: the field (controller, plant.type, reference.type, metrics[k]), the key, the rule
+        and what to do instead.
+    """
+    for where, group, key in named_extensions(sc):
+        entry = registry.lookup(group, key, where)
+        if entry.origin != "entry point":
+            raise ScenarioError(
+                f"{where}: {key!r} is registered from Python (vsform.register), in this process only; vsform launch "
+                "cannot run it: each agent, the world and the recorder is a process of its own, which finds only "
+                f"installed entry points. Install it as a package with an entry point in the group {group!r} "
+                "(docs/extending.md), or run vsform.simulate(scenario), whose sampled-data loop models the same "
+                "agents")
 
 
 def default_run_id(sc: Scenario) -> str:

@@ -11,7 +11,7 @@ import numpy as np
 from scipy.integrate import ODEintWarning, odeint, solve_ivp
 
 from vsform.core.closed_loop import System
-from vsform.engine.adaptive import MAX_JACOBIAN_STATE, FusedClosedLoop
+from vsform.engine.adaptive import MAX_JACOBIAN_STATE, FusedClosedLoop, compilable_law
 from vsform.errors import ExtensionNotice, SimulationError
 
 
@@ -40,9 +40,10 @@ def integrate(
     shape = (1, n, k)
     next_report = [0.0]
     fused = None
-    if options.compiled and system.is_paper:
+    if options.compiled and (system.is_paper or compilable_law(system) is not None):
+        # (16)/(36) on (10)/(29), or a user's kinematic law with its pointwise form: the compiled loop
         fused = FusedClosedLoop.build(system, duration)
-    elif options.compiled:  # the compiled loop runs law (16)/(36) on (10)/(29) only: never a mix of two laws
+    if options.compiled and fused is None and not system.is_paper:  # never a mix of two laws
         warnings.warn(f"{' and '.join(system.custom_parts())}: not compiled, so the closed loop runs on "
                       "System.evaluate (the reference path; slower)", ExtensionNotice, stacklevel=2)
     # Without a closed-form theta_vc the compiled closed loop integrates the virtual centre with the
@@ -52,8 +53,9 @@ def integrate(
         lambda t, y: system.evaluate(np.array([t]), y.reshape(shape)).derivative.ravel()
     )
     jac = None
-    if fused is not None and options.method in ("LSODA", "BDF", "Radau") and fused.size <= MAX_JACOBIAN_STATE:
-        jac = fused.jacobian
+    if (fused is not None and fused.has_jacobian and options.method in ("LSODA", "BDF", "Radau")
+            and fused.size <= MAX_JACOBIAN_STATE):
+        jac = fused.jacobian  # exact, of (16)/(36); a user's compiled law has none: the solver estimates it
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
         if progress is not None and t >= next_report[0]:
@@ -92,6 +94,8 @@ def integrate(
         stats["compiled"] = fused is not None
         if not system.is_paper:
             stats["closed_loop"] = system.custom_parts()
+            if fused is not None:
+                stats["jacobian"] = "estimated by the solver (a user's law has no exact Jacobian)"
         if sol.status != 0:
             t_fail = float(sol.t[-1])
             raise SimulationError(f"the solver failed at t = {t_fail:g} s: {sol.message}{_diagnose(system, t_fail)}",

@@ -8,12 +8,22 @@ abandoned, the pool's workers are killed, the table of what finished is written 
 resumes. A SIGKILL leaves no table (nothing can run), but every finished run's file, and the workers die
 with the sweep (:func:`die_with_parent`): none is left behind, and neither is multiprocessing's resource
 tracker, which ends once the last process holding its pipe is gone.
+
+Laws, plants, references and metrics of your own (issue 17). A run that names one goes to ``simulate``
+(engine kind ``auto``; ``ensemble`` refuses it by name, :func:`vsform.engine.ensemble.unsupported_features`).
+The pool's workers are spawned: they find installed entry points themselves, but not what
+:func:`vsform.register` added to this process, so each unit of work carries those the sweep names by
+reference (:class:`Registration`, module and qualified name) and the worker registers them again
+(:func:`install`) before it runs. One that cannot be named so (defined in a function, or in ``__main__``
+of an interactive session) is refused before any run starts (:func:`worker_registrations`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import dataclasses
+import importlib
 import multiprocessing as mp
 import os
 import signal
@@ -30,15 +40,17 @@ from typing import Any
 
 import numpy as np
 
+from vsform import registry
 from vsform.cluster import dask_client
+from vsform.config.extensions import named_extensions
 from vsform.config.load import scenario_from_dict
 from vsform.config.scenario import Scenario
 from vsform.core.tracking import tracking_error
 from vsform.engine import EngineOptions, Ensemble, run_ensemble
 from vsform.errors import ScenarioError, SimulationError
 from vsform.sim.run import simulate
-from vsform.sweep.planning import Route, RunSpec, batches, plan, route, scenario_of
-from vsform.sweep.spec import EngineSpec, MetricOptions, load_sweep
+from vsform.sweep.planning import Route, RunSpec, batches, describe_run, plan, route, scenario_of
+from vsform.sweep.spec import EngineSpec, MetricOptions, Sweep, load_sweep
 from vsform.sweep.store import fingerprint, prepare, scan_records, write_record
 from vsform.sweep.table import METRICS, Recorded, run_metrics, table_columns, table_rows, write_tables
 from vsform.views.report import write_report
@@ -55,6 +67,112 @@ class RunTask:
 
 
 @dataclass(frozen=True)
+class Registration:
+    """A factory registered from Python (:func:`vsform.register`), by reference, for a worker process:
+    ``module``'s attribute ``qualname`` registered as ``key`` in ``group`` (:func:`install`)."""
+
+    group: str
+    key: str
+    module: str
+    qualname: str
+
+
+def _resolve(module: str, qualname: str) -> Any:
+    obj: Any = importlib.import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def reference_of(entry: registry.Entry) -> Registration | str:
+    """``entry`` by reference, or why a spawned worker could not import it."""
+    f = entry.factory
+    module, qualname = getattr(f, "__module__", None), getattr(f, "__qualname__", None)
+    if not isinstance(module, str) or not isinstance(qualname, str):
+        return f"a {type(f).__name__} object has no module-level name"
+    if "<locals>" in qualname or "<lambda>" in qualname:
+        return f"{module}.{qualname} is defined inside a function"
+    if module == "__main__" and getattr(sys.modules.get("__main__"), "__file__", None) is None:
+        return f"{qualname} is defined in __main__ of an interactive session"
+    try:
+        same = _resolve(module, qualname) is f
+    except Exception:
+        same = False
+    if not same:
+        return f"{module}.{qualname} does not name it"
+    return Registration(entry.group, entry.key, module, qualname)
+
+
+def install(registrations: Sequence[Registration]) -> None:
+    """Register ``registrations`` in this process (a worker), each from its module.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the key and the module, if the worker cannot import it.
+    """
+    for r in registrations:
+        try:
+            factory = _resolve(r.module, r.qualname)
+        except Exception as exc:
+            raise ScenarioError(f"sweep worker: {r.key!r} ({r.group}, registered from Python as "
+                                f"{r.module}.{r.qualname}) cannot be imported in a worker process: "
+                                f"{type(exc).__name__}: {exc}; define it at the top level of a module that the "
+                                "workers can import, or run the sweep in this process (workers=1)") from None
+        registry.register(r.group, r.key, factory, replace=True)
+
+
+def _strings(value: Any) -> Iterator[str]:
+    if isinstance(value, str):
+        yield value
+    elif isinstance(value, dict):
+        for v in value.values():
+            yield from _strings(v)
+    elif isinstance(value, list | tuple):
+        for v in value:
+            yield from _strings(v)
+
+
+def worker_registrations(sweep: Sweep, base: dict[str, Any], source: str, todo: Sequence[tuple[RunSpec, Route]],
+                         path: str | Path) -> tuple[Registration, ...]:
+    """What the pool's workers must register (the module docstring): every key registered from Python in
+    this process that the sweep may name (it appears in the base scenario or an override value), by reference.
+
+    Raises
+    ------
+    ScenarioError
+        ``SWEEP: run K (...): FIELD: KEY ...``, before any run starts, if a run names a key whose factory a
+        worker cannot import (:func:`reference_of` says why), with what to do instead.
+    """
+    texts = list(_strings([base, sweep.model_dump(mode="json", include={"set", "cases", "grid", "samples"})]))
+    found: list[Registration] = []
+    unnamed: dict[tuple[str, str], str] = {}
+    for group in registry.GROUPS:
+        for key in registry.keys(group):
+            if not any(key in text for text in texts):
+                continue
+            entry = registry.lookup(group, key)
+            if entry.origin != "python":
+                continue  # an entry point: the workers find it themselves
+            ref = reference_of(entry)
+            if isinstance(ref, Registration):
+                found.append(ref)
+            else:
+                unnamed[(group, key)] = ref
+    if unnamed:  # refuse only if a run does name it (a key may appear in the texts for another reason)
+        for spec, r in todo:
+            sc = r.scenario if r.scenario is not None else scenario_of(spec, base, source)
+            for where, group, key in named_extensions(sc):
+                why = unnamed.get((group, key))
+                if why is not None:
+                    raise ScenarioError(
+                        f"{path}: run {spec.index + 1} ({describe_run(spec)}): {where}: {key!r} is registered from "
+                        f"Python, and the sweep's worker processes cannot import it ({why}); define it at the top "
+                        "level of a module and import it from there, or run the sweep in this process (workers=1)")
+    return tuple(found)
+
+
+@dataclass(frozen=True)
 class BatchTask:
     """A unit of work: runs of one structure for the fixed-step engine (``engine`` set, advanced together
     as one :class:`vsform.engine.Ensemble`), or one run for :func:`vsform.sim.run.simulate` (``engine``
@@ -66,6 +184,7 @@ class BatchTask:
     metrics: MetricOptions
     engine: EngineOptions | None = None
     scenarios: tuple[Scenario, ...] = ()  # validated by the planner; empty: built from the overrides
+    registrations: tuple[Registration, ...] = ()  # what a worker registers first (:func:`install`)
 
 
 @dataclass(frozen=True)
@@ -167,8 +286,10 @@ def run_batch(task: BatchTask) -> list[dict[str, Any]]:
     :func:`~vsform.sweep.table.run_metrics`; the rows are those of :func:`vsform.engine.run` and
     ``run_metrics`` one by one (the members of an ensemble do not interact; tested). If a member diverges,
     every member is run again alone, so that the others keep their rows and the diverged one is named.
-    ``wall_s`` is the batch's wall time shared equally among its runs.
+    ``wall_s`` is the batch's wall time shared equally among its runs. The task's ``registrations`` are
+    registered first (:func:`install`).
     """
+    install(task.registrations)
     if task.engine is None:
         return [run_one(RunTask(spec, task.base, task.source, task.metrics)) for spec in task.specs]
     t0 = time.perf_counter()
@@ -410,7 +531,10 @@ def run_sweep(
                             tuple(r.scenario for r in rs if r.scenario is not None)
                             if all(r.scenario is not None for r in rs) else ())
              for unit, rs in units]
-    columns = table_columns(specs, engine=fixed)
+    if tasks and (dask is not None or (n_workers > 1 and len(tasks) > 1)):  # runs in other processes
+        regs = worker_registrations(sweep, base, source, todo, path)
+        tasks = [dataclasses.replace(t, registrations=regs) for t in tasks] if regs else tasks
+    columns = table_columns(specs, engine=fixed, base=base)
     records = dict(done)
     if progress is not None:
         progress(len(done), len(specs))

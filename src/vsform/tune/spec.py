@@ -4,8 +4,9 @@ The schema (:class:`~vsform.config.tune.Tuning`) says what each key may hold; th
 depends on the base scenario -- the robots and edges a free gain names, the cases (the base with their
 overrides), the times of the objective's terms, the engine's step -- and refuses, with a message naming
 the file, the field path, the rule and the value, what cannot be tuned: a gain the law does not have, an
-edge the graph does not have, a case the fixed-step engine does not simulate, a step that does not divide
-the times or that the gains' bounds make unstable.
+edge the graph does not have, a case the fixed-step engine does not simulate (a law, plant or reference of
+your own among them: :func:`check_paper_loop`), a step that does not divide the times or that the gains'
+bounds make unstable.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from vsform import registry
 from vsform.build import build_system
 from vsform.config.load import read_scenario_data, scenario_from_dict
 from vsform.config.overrides import apply_overrides
@@ -365,6 +367,33 @@ def _check_stability(problem_params: Sequence[Parameter], system: System, h: flo
             f"<= {RK4_STABLE / rate:.3g} s or lower bounds; got step {h:g}")
 
 
+def check_paper_loop(sc: Scenario, label: str) -> None:
+    """Refuse a law, plant or reference of your own (issue 17): the candidates run on the fixed-step engine
+    (:mod:`vsform.engine`), whose kernels hold only the paper's closed loop. Metrics of your own are no
+    obstacle (the tuner measures its own objective).
+
+    Raises
+    ------
+    ScenarioError
+        ``LABEL: FIELD: vsform tune: ...``, naming the field (controller, plant.type, reference.type) and the key.
+    """
+    own = []
+    if sc.controller is not None:
+        own.append(("controller", "control law", sc.controller.type))
+    if sc.plant.type not in registry.RESERVED[registry.PLANTS]:
+        own.append(("plant.type", "plant", sc.plant.type))
+    ref = getattr(sc.reference, "type", None)
+    if ref not in registry.RESERVED[registry.REFERENCES]:
+        own.append(("reference.type", "virtual centre", ref))
+    if own:
+        where, what, key = own[0]
+        raise ScenarioError(
+            f"{label}: {where}: vsform tune: the candidates run on the fixed-step engine, which runs only the paper's "
+            f"law (16)/(36) on the robots (10)/(29) behind a unicycle or path centre; {key!r} is a {what} of your own "
+            "(vsform.core.extension). Compare its settings with a sweep instead (vsform sweep; engine kind auto "
+            "runs it with simulate)")
+
+
 def resolve(tuning: Tuning, base: dict[str, Any], base_source: str, source: str) -> Problem:
     """A validated tuning file and its base scenario's data -> :class:`Problem` (see :func:`load_tuning`)."""
     common = _overrides(tuning.set)
@@ -381,6 +410,7 @@ def resolve(tuning: Tuning, base: dict[str, Any], base_source: str, source: str)
             sc = scenario_from_dict(base, base_source, ovr)
         except ScenarioError as exc:
             raise ScenarioError(f"{label}: {exc}") from None
+        check_paper_loop(sc, label)
         try:
             check_supported(sc)
         except ScenarioError as exc:

@@ -378,6 +378,7 @@ def test_entry_points_are_found_and_loaded(tmp_path, monkeypatch):
      r"plant\.type: the plant 'actuator-lag' takes 'velocity' inputs"),
     ({"plant": {"type": "ideal", "parameters": {"a": 1}}}, r"plant\.parameters: only a registered plant"),
     ({"plant": {"type": "actuator-lag", "mass": 2.0}}, r"mass: a registered plant"),
+    ({"plant": {"type": "ideal", "timestep": 0.002}}, r"plant: timestep: a setting of the mujoco plant"),
     ({"reference": {"type": "circle"}},
      r"reference\.type: expected one of 'unicycle', 'path' or the key of a registered one \(known: .*lemniscate"),
     ({"metrics": ["nope"]}, r"metrics\[1\]\.type: no run metric is registered as 'nope'"),

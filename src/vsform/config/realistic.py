@@ -103,6 +103,11 @@ class Plant(_Spec):
 
     @model_validator(mode="after")
     def _check_values(self) -> Plant:
+        if self.type != "mujoco":  # no key without an effect: the MuJoCo plant's own settings
+            for key in ("timestep", "friction", "wheel_time_constant"):
+                if getattr(self, key) != type(self).model_fields[key].default:
+                    raise ValueError(f"{key}: a setting of the mujoco plant; plant.type is {self.type!r}; got "
+                                     f"{key}: {getattr(self, key)!r}")
         if self.type not in ("ideal", "mujoco"):
             for key in ("mass", "inertia"):
                 if getattr(self, key) is not None:

@@ -281,9 +281,7 @@ def unsupported_features(sc: Scenario) -> list[tuple[str, str, Any]]:
     plant = sc.plant
     if plant.type != "ideal":
         found.append(("plant.type", "plant" if plant.type == "mujoco" else "registered plant", plant.type))
-    for key in ("mass", "inertia"):
-        if getattr(plant, key) is not None:
-            found.append((f"plant.{key}", "plant", getattr(plant, key)))
+    found += [(path, "plant", value) for path, _, value in _changed(plant, frozenset({"type"}), "plant.")]
     found += _changed(sc.defaults, ENGINE_ROBOT_KEYS - {"name", "pose", "place"}, "defaults.")
     for k, r in enumerate(sc.robots):
         found += _changed(r, ENGINE_ROBOT_KEYS, f"robots[{k + 1}].")

@@ -9,7 +9,10 @@ Run: ``python examples/extending.py``. It registers
 - ``lemniscate``: a figure-eight virtual centre with exact derivatives to order 3 (a :class:`vsform.Reference`);
 - ``peak-speed``: the largest speed any robot reached (a :class:`vsform.Metric`),
 
-then runs the paper's Section-4 triangle with them and prints what changed.
+then runs a triangle with them and prints what changed. From the command line, with the scenario
+examples/extending.yaml that names the four::
+
+    vsform --import examples/extending.py run examples/extending.yaml
 """
 
 from __future__ import annotations
@@ -149,6 +152,8 @@ def main() -> dict[str, float]:
         print(f"{name:6s} final position error {err:.2e} m, peak speed {out[f'peak_speed_{name}']:.3f} m/s")
     return out
 
+
+register()  # at import too: `vsform --import examples/extending.py run examples/extending.yaml`
 
 if __name__ == "__main__":
     main()

@@ -457,3 +457,25 @@ def test_a_law_without_a_pointwise_form_is_not_compiled():
 
     system = build_system(_sc(triangle_dict(duration=2.0), controller="t-clipped"))
     assert compilable_law(system) is None and FusedClosedLoop.build(system, 2.0) is None
+
+
+def test_the_command_line_imports_registrations_and_runs_the_example(tmp_path):
+    from typer.testing import CliRunner
+
+    from vsform.cli import app
+
+    runner = CliRunner()
+    ex, yaml_file = str(ROOT / "examples" / "extending.py"), str(ROOT / "examples" / "extending.yaml")
+    res = runner.invoke(app, ["--import", ex, "run", yaml_file, "-o", str(tmp_path / "o"), "--no-figures"])
+    assert res.exit_code == 0, res.output
+    assert "not compiled" in res.output  # the plant of its own: the reference path, said in one line
+    import json
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["metrics"]["peak-speed"]["unit"] == "m/s"
+    assert summary["check"]["applicable"] is False
+    res = runner.invoke(app, ["--import", str(tmp_path / "nope.py"), "check", yaml_file])
+    assert res.exit_code == 2 and "--import" in res.output and "no such file" in res.output
+    bad = tmp_path / "bad_ext.py"
+    bad.write_text("raise RuntimeError('half-written plugin')\n")
+    res = runner.invoke(app, ["--import", str(bad), "check", yaml_file])
+    assert res.exit_code == 2 and "RuntimeError: half-written plugin" in res.output and "Traceback" not in res.output

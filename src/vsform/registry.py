@@ -21,11 +21,14 @@ can hand them only what they can find themselves, i.e. entries of installed entr
 from __future__ import annotations
 
 import difflib
+import importlib
 import inspect
+import sys
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import metadata
+from pathlib import Path
 from typing import Any, Literal
 
 import pydantic
@@ -128,8 +131,8 @@ def lookup(group: str, key: str, where: str = "") -> Entry:
         raise ScenarioError(
             f"{prefix}no {_WHAT[group]} is registered as {key!r}{hint}; known: {', '.join(names) or 'none'}. "
             "Register one with "
-            f"vsform.register({group!r}, {key!r}, factory) or an entry point in the group {group!r} "
-            "(docs/extending.md)")
+            f"vsform.register({group!r}, {key!r}, factory) (on the command line: vsform --import FILE.py that does) "
+            f"or an entry point in the group {group!r} (docs/extending.md)")
     try:
         factory = ep.load()
     except Exception as exc:
@@ -192,3 +195,34 @@ def instantiate(group: str, key: str, parameters: Mapping[str, Any] | None, wher
         return entry.factory(**params)
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"{where}.parameters: the {_WHAT[group]} {key!r} refused them: {exc}") from None
+
+
+def import_extension(name: str) -> Any:
+    """Import a module by name (``mylab.laws``) or a Python file (``laws.py``) for the registrations it makes
+    (``vsform --import``). A file's folder goes first on ``sys.path`` and the file is imported by its stem,
+    so processes started from this one (a sweep's spawned workers) import it by the same name.
+
+    Raises
+    ------
+    ScenarioError
+        Naming it: not found, or what its import raised (type and message, one line).
+    """
+    path = Path(name)
+    module = name
+    if name.endswith(".py"):
+        if not path.is_file():
+            raise ScenarioError(f"--import {name}: no such file")
+        folder = str(path.resolve().parent)
+        if folder not in sys.path:
+            sys.path.insert(0, folder)
+        module = path.stem
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name == module or (exc.name and module.startswith(exc.name + ".")):
+            raise ScenarioError(f"--import {name}: no module named {module!r} (a module on sys.path, or a .py "
+                                "file)") from None
+        raise ScenarioError(f"--import {name}: importing it failed: {type(exc).__name__}: {exc}") from None
+    except Exception as exc:
+        text = " ".join(str(exc).split())
+        raise ScenarioError(f"--import {name}: importing it failed: {type(exc).__name__}: {text}") from None

@@ -45,6 +45,7 @@ from vsform.core.conditions import CheckReport
 from vsform.core.metrics import decay, peak, segment_bounds
 from vsform.errors import ExtensionNotice, ScenarioError, SimulationError
 from vsform.io import atomic_path
+from vsform.registry import import_extension
 from vsform.result import Result, formation_index, load_result, tracking_error_norm
 from vsform.runtime.config import Faults
 from vsform.runtime.launch import (
@@ -87,6 +88,9 @@ def main(
     debug: Annotated[bool, typer.Option("--debug", help="show tracebacks")] = False,
     version: Annotated[bool, typer.Option("--version", help="print vsform's version and exit", is_eager=True,
                                           callback=_version)] = False,
+    imports: Annotated[list[str] | None, typer.Option(
+        "--import", metavar="MODULE|FILE.py", help="import a module or a .py file first: its vsform.register(...) "
+        "calls add your laws, plants, references and metrics (docs/extending.md; repeatable)")] = None,
 ) -> None:
     """vsform: virtual-structure formation control with mutual coupling.
 
@@ -94,6 +98,20 @@ def main(
     """
     STATE["debug"] = debug
     _one_line_notices()
+    for name in imports or []:
+        guarded_import(name)
+
+
+def guarded_import(name: str) -> None:
+    """``--import``: a module by name, or a .py file (its folder put first on sys.path, so that a sweep's
+    spawned workers import it by the same name); a failure is one line naming it (exit 2)."""
+    try:
+        import_extension(name)
+    except ScenarioError as exc:
+        if STATE["debug"]:
+            raise
+        say(str(exc), "error")
+        raise typer.Exit(2) from None
 
 
 def _one_line_notices() -> None:

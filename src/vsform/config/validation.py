@@ -226,7 +226,7 @@ def _message(err: Any, model: Any, data: Any, parts: list[Any], anns: list[Any])
         close = difflib.get_close_matches(str(ctx.get("tag")), [str(t) for t in tags + known], n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         extra = (f" or the key of a registered one ({'known: ' + ', '.join(known) if known else 'none registered'}; "
-                 "docs/extending.md)") if own else ""
+                 "vsform --import FILE.py registers yours; docs/extending.md)") if own else ""
         return [*parts, "type"], (f"expected one of {', '.join(map(repr, tags))}{extra}; got "
                                   f"{_short(ctx.get('tag'))}{hint}")
     if kind == "union_tag_not_found":

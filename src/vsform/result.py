@@ -5,12 +5,20 @@ metrics of :mod:`vsform.core.metrics` applied to a result (:func:`formation_inde
 
 A saved result carries a checksum of its content (:func:`content_checksum`, the attribute
 ``vsform_checksum``), verified by :func:`load_result`: a truncated, overwritten or bit-flipped file is
-told as damaged (:class:`~vsform.errors.DamagedFileError`), never read as if it were the run."""
+told as damaged (:class:`~vsform.errors.DamagedFileError`), never read as if it were the run.
+
+Writing is streamed: :meth:`Result.save` writes netCDF-3 itself, variable by variable in blocks of time
+samples (never a second copy of an array), and :meth:`Result.write_csv` formats ``trajectory.csv`` a block of
+rows at a time, so that a run of 10^5 robots is written in the memory its result already holds
+(docs/large-formations.md). The formation indices of a run are computed once (:func:`run_index`) and
+passed to what shows them."""
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
+import struct
 import threading
 import warnings
 from collections.abc import Iterator
@@ -22,7 +30,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from vsform.core.metrics import formation_index_of, position_error_norm
+from vsform.core.metrics import (
+    EDGE_INDEX_FROM,
+    edge_formation_index_of,
+    formation_index_of,
+    pair_count,
+    position_error_norm,
+)
 from vsform.errors import DamagedFileError, ScenarioError, short_repr
 from vsform.io import atomic_path as atomic_path  # re-exported from their old home, for one release
 from vsform.io import plain_data as plain_data
@@ -160,15 +174,19 @@ class Result:
         )
 
     def save(self, path: str | Path) -> Path:
-        """Write the result as netCDF (through xarray), atomically (temporary file, flushed to the disk,
-        then renamed), with the checksum of its content (:func:`content_checksum`) set last, as the
-        attribute ``vsform_checksum`` (format 2)."""
+        """Write the result as netCDF-3 (64-bit offsets, the file xarray's scipy engine writes and reads),
+        atomically (temporary file, flushed to the disk, then renamed), with the checksum of its content
+        (:func:`content_checksum`) set last, as the attribute ``vsform_checksum`` (format 2).
+
+        Streamed: the arrays go to the file in blocks of time samples (:data:`WRITE_BLOCK` bytes at a time),
+        so saving needs no copy of the result (xarray's own writer holds a big-endian copy of every array
+        until the file is closed); ``xarray.open_dataset`` reads the file as the Dataset of :meth:`to_xarray`."""
         path = Path(path)
         ds = self.to_xarray()
         ds.attrs["vsform_format"] = CHECKSUM_FORMAT
         ds.attrs[CHECKSUM_ATTR] = content_checksum(ds)  # last: it covers everything above
         with atomic_path(path) as tmp:
-            ds.to_netcdf(tmp, engine=_engine())
+            write_netcdf3(ds, tmp)
         return path
 
     def trajectory_table(self) -> tuple[list[str], np.ndarray]:
@@ -183,13 +201,102 @@ class Result:
         table[..., 7:10] = self.error
         return cols, table.reshape(n_t * n, len(cols))
 
-    def write_csv(self, directory: str | Path) -> None:
-        """Write ``trajectory.csv`` and ``index.csv`` (t, I of Eq. (43)) into ``directory``."""
+    def write_csv(self, directory: str | Path, index: RunIndex | None = None) -> None:
+        """Write ``trajectory.csv`` (the rows of :meth:`trajectory_table`) and ``index.csv`` into ``directory``.
+
+        ``index.csv``: ``t,I`` (I of Eq. (43)); with ``index`` (:func:`run_index`, computed once for the run)
+        its columns are ``t``, then ``I`` where (43) was computed and ``I_E`` (the index over the graph's
+        edges) where that was. ``trajectory.csv`` is formatted a block of rows at a time (the numbers of
+        :func:`vsform.io.write_table`, byte for byte), never the whole table at once."""
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
-        cols, table = self.trajectory_table()
-        write_table(directory / "trajectory.csv", cols, table, int_columns={1})
-        write_table(directory / "index.csv", ["t", "I"], np.column_stack([self.t, formation_index(self)]))
+        self._write_trajectory(directory / "trajectory.csv")
+        index = index if index is not None else RunIndex(formation_index(self), None)
+        cols, values = ["t"], [self.t]
+        for name, series in (("I", index.full), ("I_E", index.edges)):
+            if series is not None:
+                cols.append(name)
+                values.append(series)
+        write_table(directory / "index.csv", cols, np.column_stack(values))
+
+    def _write_trajectory(self, path: Path, block_rows: int = 65536) -> None:
+        """``trajectory.csv``, streamed: blocks of whole time samples (about ``block_rows`` rows), each
+        formatted column by column (``repr`` of every float: the shortest round trip) and written."""
+        cols = ["t", "robot", "x", "y", "theta", "v", "omega", "xe", "ye", "thetae"]
+        n_t, n = self.n_t, self.n_robots
+        robots = [str(k) for k in range(1, n + 1)]
+        per = max(1, block_rows // max(n, 1))
+        with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
+            f.write(",".join(cols) + "\n")
+            for a in range(0, n_t, per):
+                b = min(n_t, a + per)
+                k = b - a
+                columns: list[list[str]] = [
+                    [text for text in _float_texts(self.t[a:b]) for _ in range(n)], robots * k]
+                for array, width in ((self.pose, 3), (self.velocity, 2), (self.error, 3)):
+                    for c in range(width):
+                        columns.append(_float_texts(array[a:b, :, c].reshape(-1)))
+                if n and k:
+                    f.write("\n".join(map(",".join, zip(*columns, strict=True))) + "\n")
+
+
+def _float_texts(values: np.ndarray) -> list[str]:
+    """``repr`` of every value as a Python float (:func:`vsform.io.float_text`), in one call over the list."""
+    values = np.asarray(values, dtype=float).reshape(-1)
+    if values.size == 0:
+        return []
+    return repr(values.tolist())[1:-1].split(", ")
+
+
+FULL_INDEX_MAX_PAIR_SAMPLES = 5 * 10**8
+"""From :data:`vsform.core.metrics.EDGE_INDEX_FROM` robots on, (43) is computed beside the edge index only
+while the run has at most this many (sample, pair) values, n_t N(N-1)/2 (about 2 s with the compiled kernel,
+30 s with numpy; :func:`vsform.core.metrics.index_seconds`); a larger run reports the edge index alone."""
+
+
+@dataclass(frozen=True)
+class RunIndex:
+    """The formation indices of one run, computed once (:func:`run_index`) and passed to everything that shows
+    them (summary.json, index.csv, the index figure, the console line).
+
+    Attributes
+    ----------
+    full : (n_t,) I(t) of Eq. (43) [m^2], or None where it was not computed (a large run, see
+        :data:`FULL_INDEX_MAX_PAIR_SAMPLES`)
+    edges : (n_t,) I_E(t), the index over the graph's edges
+        (:func:`vsform.core.metrics.edge_formation_index_of`) [m^2], or None below
+        :data:`vsform.core.metrics.EDGE_INDEX_FROM` robots
+    n_edges : the graph's undirected edges I_E runs over (0 without ``edges``)
+    """
+
+    full: np.ndarray | None
+    edges: np.ndarray | None
+    n_edges: int = 0
+
+    @property
+    def shown(self) -> tuple[str, np.ndarray]:
+        """(symbol, values) of the index a one-line summary shows: I_E where it was computed, else I (43)."""
+        if self.edges is not None:
+            return "I_E", self.edges
+        assert self.full is not None
+        return "I", self.full
+
+
+def run_index(result: Result, edges: np.ndarray | None = None) -> RunIndex:
+    """The formation indices of a run, each computed once: (43) below
+    :data:`vsform.core.metrics.EDGE_INDEX_FROM` robots; from there on, given the graph's ``edges`` ((E, 2)
+    0-based), the edge index I_E, and (43) beside it while it is cheap (:data:`FULL_INDEX_MAX_PAIR_SAMPLES`)."""
+    n, n_t = result.n_robots, result.n_t
+    large = edges is not None and n >= EDGE_INDEX_FROM
+    full = None
+    if not large or pair_count(n) * n_t <= FULL_INDEX_MAX_PAIR_SAMPLES:
+        full = formation_index_of(result.pose[..., :2], result.place)
+    if not large:
+        return RunIndex(full, None)
+    assert edges is not None
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    series = edge_formation_index_of(result.pose[..., :2], result.place, e)
+    return RunIndex(full, series, int(len(np.unique(np.sort(e, axis=1), axis=0))) if len(e) else 0)
 
 
 def formation_index(result: Result) -> np.ndarray:
@@ -391,5 +498,144 @@ def _short(exc: Any) -> str:
 
 def _engine() -> str:
     return "scipy"
+
+
+# ------------------------------------------------------------------------------------------- netCDF-3 writer
+# The classic format with 64-bit offsets (CDF-2), written directly so that the arrays can be streamed: a
+# header (dimensions, global attributes, variables with their attributes, types, sizes and offsets), then
+# each variable's values, big-endian, padded to 4 bytes. The encoding is xarray's own for netCDF-3 (what
+# ``to_netcdf(engine="scipy")`` writes): float64 as doubles with ``_FillValue`` NaN, integers as int32,
+# text as characters over a ``string<n>`` dimension with ``_Encoding: utf-8``, and the non-dimension
+# coordinates named in each data variable's ``coordinates`` attribute; xarray reads it back as the Dataset.
+
+WRITE_BLOCK = 1 << 23
+"""Bytes of an array converted and written at a time by :meth:`Result.save`."""
+
+_NC_DIMENSION, _NC_VARIABLE, _NC_ATTRIBUTE = 10, 11, 12
+_NC_CHAR, _NC_INT, _NC_DOUBLE = 2, 4, 6
+_INT32 = (-(2**31), 2**31 - 1)
+_VSIZE_MAX = 2**32 - 4
+
+
+def _pad(n: int) -> bytes:
+    return b"\0" * (-n % 4)
+
+
+def _nc_name(name: str) -> bytes:
+    data = name.encode("utf-8")
+    return struct.pack(">i", len(data)) + data + _pad(len(data))
+
+
+def _nc_attribute(name: str, value: Any) -> bytes:
+    value = plain_data(value)
+    if isinstance(value, list) and len(value) == 1:
+        value = value[0]
+    if isinstance(value, str | bytes):
+        data = value.encode("utf-8") if isinstance(value, str) else value
+        kind, count = _NC_CHAR, len(data)
+    elif isinstance(value, bool | int):
+        if not _INT32[0] <= int(value) <= _INT32[1]:
+            raise ValueError(f"netCDF-3 attribute {name!r}: {value} does not fit in an int32")
+        data, kind, count = struct.pack(">i", int(value)), _NC_INT, 1
+    elif isinstance(value, float):
+        data, kind, count = struct.pack(">d", value), _NC_DOUBLE, 1
+    else:
+        raise ValueError(f"netCDF-3 attribute {name!r}: cannot write a {type(value).__name__}")
+    return _nc_name(name) + struct.pack(">ii", kind, count) + data + _pad(len(data))
+
+
+def _nc_attributes(attrs: dict[str, Any]) -> bytes:
+    if not attrs:
+        return struct.pack(">ii", 0, 0)
+    return struct.pack(">ii", _NC_ATTRIBUTE, len(attrs)) + b"".join(_nc_attribute(k, v) for k, v in attrs.items())
+
+
+@dataclass
+class _NcVariable:
+    name: str
+    dims: tuple[str, ...]
+    kind: int
+    values: np.ndarray  # float64, int32 or S1, in the shape of ``dims``
+    attrs: dict[str, Any]
+
+    @property
+    def nbytes(self) -> int:
+        return int(math.prod(self.values.shape)) * {_NC_CHAR: 1, _NC_INT: 4, _NC_DOUBLE: 8}[self.kind]
+
+
+def _nc_variables(ds: Any) -> tuple[dict[str, int], list[_NcVariable]]:
+    """The dimensions and the variables of a Dataset, encoded for netCDF-3 as xarray encodes them."""
+    dims: dict[str, int] = {}
+    out: list[_NcVariable] = []
+    nondim = [str(c) for c in ds.coords if c not in ds.dims]
+    for name in ds.variables:
+        var = ds.variables[name]
+        values = np.asarray(var.values)
+        vdims = tuple(str(d) for d in var.dims)
+        attrs: dict[str, Any] = {}
+        if values.dtype.kind == "f":
+            kind = _NC_DOUBLE
+            values = values.astype(np.float64, copy=False)
+            attrs["_FillValue"] = float("nan")
+        elif values.dtype.kind in "iub":
+            kind = _NC_INT
+            if values.size and (values.min() < _INT32[0] or values.max() > _INT32[1]):
+                raise ValueError(f"netCDF-3 variable {name!r}: values do not fit in int32")
+            values = values.astype(np.int32)
+        elif values.dtype.kind in "USO":
+            kind = _NC_CHAR
+            raw = [v if isinstance(v, bytes) else str(v).encode("utf-8") for v in values.reshape(-1).tolist()]
+            width = max([1, *map(len, raw)])
+            values = np.array(raw, dtype=f"S{width}").reshape(values.shape).view("S1").reshape(*values.shape, width)
+            vdims = (*vdims, f"string{width}")
+            attrs["_Encoding"] = "utf-8"
+        else:
+            raise ValueError(f"netCDF-3 variable {name!r}: cannot write values of dtype {values.dtype}")
+        if str(name) not in ds.coords:
+            names = [c for c in nondim if set(ds.variables[c].dims) <= set(var.dims)]
+            if names:
+                attrs["coordinates"] = " ".join(names)
+        for d, size in zip(vdims, values.shape, strict=True):
+            if dims.setdefault(d, int(size)) != int(size):
+                raise ValueError(f"netCDF-3 dimension {d!r}: sizes {dims[d]} and {size}")
+        out.append(_NcVariable(str(name), vdims, kind, values, attrs))
+    return dims, out
+
+
+def write_netcdf3(ds: Any, path: str | Path) -> None:
+    """Write an xarray Dataset as a netCDF-3 file (64-bit offsets) that ``xarray.open_dataset`` reads back as
+    the same Dataset, the arrays streamed in blocks of :data:`WRITE_BLOCK` bytes (see the comment above)."""
+    dims, variables = _nc_variables(ds)
+    index = {d: k for k, d in enumerate(dims)}
+    for v in variables:
+        if v.nbytes > _VSIZE_MAX:
+            raise ValueError(f"netCDF-3 variable {v.name!r}: {v.nbytes} bytes, more than netCDF-3 allows a variable "
+                             f"({_VSIZE_MAX} bytes)")
+    head = b"CDF\x02" + struct.pack(">i", 0)
+    head += (struct.pack(">ii", _NC_DIMENSION, len(dims)) + b"".join(_nc_name(d) + struct.pack(">i", n)
+                                                                     for d, n in dims.items())
+             if dims else struct.pack(">ii", 0, 0))
+    head += _nc_attributes({str(k): v for k, v in ds.attrs.items()})
+    parts = []
+    for v in variables:
+        parts.append(_nc_name(v.name) + struct.pack(">i", len(v.dims)) + b"".join(struct.pack(">i", index[d])
+                                                                                  for d in v.dims)
+                     + _nc_attributes(v.attrs) + struct.pack(">ii", v.kind, v.nbytes + len(_pad(v.nbytes))))
+    size = len(head) + 8 + sum(len(p) + 8 for p in parts)  # each begin: 8 bytes (64-bit offsets)
+    body = []
+    for p, v in zip(parts, variables, strict=True):
+        body.append(p + struct.pack(">q", size))
+        size += v.nbytes + len(_pad(v.nbytes))
+    with open(path, "wb") as f:
+        f.write(head + (struct.pack(">ii", _NC_VARIABLE, len(variables)) if variables else struct.pack(">ii", 0, 0)))
+        f.write(b"".join(body))
+        for v in variables:
+            values = v.values
+            big = {_NC_DOUBLE: ">f8", _NC_INT: ">i4", _NC_CHAR: "S1"}[v.kind]
+            rows = values.reshape(values.shape[0], -1) if values.ndim else values.reshape(1, 1)
+            per = max(1, WRITE_BLOCK // max(1, rows.shape[1] * rows.itemsize))
+            for a in range(0, rows.shape[0], per):
+                f.write(np.ascontiguousarray(rows[a:a + per], dtype=big).tobytes())
+            f.write(_pad(v.nbytes))
 
 

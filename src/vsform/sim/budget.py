@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vsform.config.scenario import Scenario
+from vsform.core.formation import HEADING_STEP
 from vsform.core.metrics import INDEX_CHUNK, index_seconds, pair_count
 from vsform.errors import ScenarioError
 
@@ -38,6 +39,10 @@ BYTES_PER_ROBOT_SAMPLE = 1024
 
 BASE_BYTES = 64 * 2**20 + 8 * 6 * INDEX_CHUNK
 """Held whatever the size: working arrays of the solver and of the pairwise metrics."""
+
+HEADING_TABLE_BYTES = 16
+"""Bytes per robot and grid point of the desired headings' continuation table (float64, held twice while it is
+extended: :class:`vsform.angle.AngleContinuation`)."""
 
 IMPLICIT = ("Radau", "BDF")
 """Solvers that always form a dense Jacobian of the whole state (finite differences) and factor it."""
@@ -84,13 +89,20 @@ def output_samples(duration: float, step: float) -> int:
     return n + 1 + (1 if duration - step * n > 1e-9 * max(1.0, duration) else 0)
 
 
-def estimate(scenario: Scenario) -> Estimate:
-    """The memory a run of ``scenario`` will hold, from its numbers alone (see the module's docstring)."""
+def estimate(scenario: Scenario, *, engine: bool = False) -> Estimate:
+    """The memory a run of ``scenario`` will hold, from its numbers alone (see the module's docstring).
+
+    ``engine``: the run goes to the fixed-step engine (:func:`vsform.sim.run.engine_step`): no solver
+    Jacobian whatever ``integrator.method`` says; instead the desired headings' continuation table that
+    recording reads, N float64 per :data:`vsform.core.formation.HEADING_STEP` of the duration, held twice
+    while it grows (:data:`HEADING_TABLE_BYTES`), in ``solver_bytes``."""
     n = scenario.n_robots
     samples = output_samples(float(scenario.duration), float(scenario.output_step))
     state = n * (5 if scenario.law == "dynamic" else 3)
-    implicit = scenario.integrator.method in IMPLICIT and scenario.sample_period is None
+    implicit = scenario.integrator.method in IMPLICIT and scenario.sample_period is None and not engine
     solver = 3 * 8 * state * state if implicit else 0
+    if engine:
+        solver = int(HEADING_TABLE_BYTES * n * (float(scenario.duration) / HEADING_STEP + 200))
     per_sample = n * samples * BYTES_PER_ROBOT_SAMPLE
     return Estimate(n, samples, state, per_sample, solver, per_sample + solver + BASE_BYTES, pair_count(n),
                     (index_seconds(n, samples, True), index_seconds(n, samples, False)))
@@ -155,10 +167,11 @@ def _gib(b: float) -> str:
     return f"{b / 2**30:.1f} GiB" if b >= 2**30 else f"{b / 2**20:.0f} MiB"
 
 
-def check_fits(scenario: Scenario, available: int | None = None) -> Estimate:
+def check_fits(scenario: Scenario, available: int | None = None, *, engine: bool = False) -> Estimate:
     """Refuse a run that cannot fit before it starts; returns its :class:`Estimate` otherwise.
 
-    ``available``: the memory to compare with [bytes] (default :func:`available_memory`).
+    ``available``: the memory to compare with [bytes] (default :func:`available_memory`); ``engine``: as
+    for :func:`estimate`.
 
     Raises
     ------
@@ -166,17 +179,22 @@ def check_fits(scenario: Scenario, available: int | None = None) -> Estimate:
         A ScenarioError naming the run's size (robots, output samples, bytes per robot-sample, the
         solver's Jacobian), what it needs and what is available, and what to change.
     """
-    est = estimate(scenario)
+    est = estimate(scenario, engine=engine)
     have = available_memory() if available is None else available
     if have is None or est.total_bytes <= have:
         return est
     parts = [f"{est.robots} robots x {est.samples} output samples x about {BYTES_PER_ROBOT_SAMPLE} bytes "
              f"({_gib(est.per_sample_bytes)}: the states, the recorded result and its files)"]
-    if est.solver_bytes:
+    if est.solver_bytes and engine:
+        parts.append(f"the desired headings' continuation table, {est.robots} float64 per {HEADING_STEP:g} s of the "
+                     f"duration ({_gib(est.solver_bytes)})")
+    elif est.solver_bytes:
         parts.append(f"{scenario.integrator.method}'s dense Jacobian and its factors, 3 x {est.state}^2 float64 "
                      f"({_gib(est.solver_bytes)})")
     hint = "fewer output samples (a larger output_step or a shorter duration) or fewer robots"
-    if est.solver_bytes > est.per_sample_bytes:
+    if engine:
+        hint = "a shorter duration, fewer output samples or fewer robots"
+    elif est.solver_bytes > est.per_sample_bytes:
         hint = f"an explicit integrator.method (RK45, DOP853) or LSODA, or {hint}"
     raise TooLargeError(f"{scenario.name}: this run needs about {_gib(est.total_bytes)} of memory ("
                         f"{'; '.join(parts)}) but {_gib(have)} is available; refused before it starts. Use {hint}",

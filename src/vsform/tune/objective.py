@@ -47,7 +47,15 @@ from vsform.core.conditions import CheckReport, check_system
 from vsform.core.formation import DesiredMotion
 from vsform.core.graph import Graph
 from vsform.core.law import DynamicGains, GainMatrices, TrackingGains
-from vsform.core.metrics import decay_rate, formation_index_of, integral, peak, recovery_time, window_mean
+from vsform.core.metrics import (
+    closest_pair_of,
+    decay_rate,
+    formation_index_of,
+    integral,
+    peak,
+    recovery_time,
+    window_mean,
+)
 from vsform.engine import Ensemble, run_ensemble
 from vsform.errors import ScenarioError, SimulationError
 from vsform.result import Result
@@ -192,11 +200,10 @@ def wheel_measure(s: Signals, wheels: Wheels) -> WheelMeasure:
 
 def min_distance(s: Signals) -> float:
     """The smallest distance between two robots over the run [m] (inf for one robot)."""
-    n = s.position.shape[1]
-    if n < 2:
+    if s.position.shape[1] < 2:
         return math.inf
-    i, j = np.triu_indices(n, k=1)
-    return float(np.linalg.norm(s.position[:, i] - s.position[:, j], axis=-1).min())
+    distance, _ = closest_pair_of(s.position[..., :2])  # the same numbers, in bounded memory (core.metrics)
+    return float(distance.min())
 
 
 # ------------------------------------------------------------------------------------------------ outcome

@@ -6,11 +6,19 @@ axis symbols are those of :mod:`vsform.views.style` (the same as the animation's
 Paths are drawn to scale (equal aspect) in a panel shaped like the paths themselves, so that they fill it;
 a legend outside the panels names every kind of line. Figures are written as PNG and, on request, as PDF
 or SVG beside it (:func:`save_figure`, ``formats``).
+
+Large runs: with more than :data:`vsform.views.style.FIGURE_ROBOTS` robots, :func:`standard_figures` draws a
+seeded sample of them (:func:`vsform.views.style.robot_sample`; the perturbed robots always in it) over grey
+bands of every robot (min-max, 5-95 %, median at each time), the structure's outline and the limits of
+every robot, and says so in the figure's title and in its file's metadata (PNG ``Description``, PDF
+``Subject``, SVG ``Description``). The index figure shows the indices computed once for the run
+(:class:`vsform.result.RunIndex`).
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -27,9 +35,13 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter
 
+from vsform.config.load import scenario_from_dict
+from vsform.config.resolve import graph_edge_arrays
+from vsform.config.scenario import Scenario
+from vsform.core.metrics import EDGE_INDEX_FROM
 from vsform.errors import ScenarioError
 from vsform.io import atomic_path
-from vsform.result import Result, formation_index, tracking_error_norm
+from vsform.result import Result, RunIndex, formation_index, run_index, tracking_error_norm
 from vsform.views.frames import structure_outline
 from vsform.views.safety import draw_geometry, safety_figure
 from vsform.views.style import (
@@ -40,6 +52,8 @@ from vsform.views.style import (
     STRUCTURE_COLOR,
     robot_color,
     robot_names,
+    robot_sample,
+    sample_note,
     series_style,
 )
 
@@ -209,6 +223,7 @@ def draw_paths(
     shapes_at: Sequence[float] = (),
     legend: bool = True,
     extent: Sequence[float] | None = None,
+    whole: Result | None = None,
 ) -> list[Any]:
     """Robot paths (solid) and desired paths (dashed, the robot's colour) on the plane, over the time
     ``window``, to scale and with limits that hold exactly what is drawn (:func:`path_extent`).
@@ -217,7 +232,8 @@ def draw_paths(
     shaded) and the robots (joined in the same order, grey) are drawn; those outside ``window`` are left out. A
     perturbation inside the window breaks the path and is drawn as a dotted arrow from the robot's
     position before it to its position after. ``legend``: a legend inside the axes. ``extent``: the limits
-    (x0, x1, y0, y1) [m] instead of :func:`path_extent`'s.
+    (x0, x1, y0, y1) [m] instead of :func:`path_extent`'s. ``whole``: the run of which ``result`` holds a
+    sample of the robots: the structure's outline and the limits are those of every robot.
 
     Returns the legend entries of what was drawn (robots, then the key), for a legend of the figure.
     """
@@ -240,10 +256,11 @@ def draw_paths(
     shown = [ts for ts in shapes_at if window is None or window[0] - _TIME_EPS <= ts <= window[1] + _TIME_EPS]
     for ts in shown:
         k = int(np.argmin(np.abs(t - ts)))
-        ring = structure_outline(result.desired[k, :, :2]) if n >= 3 else list(range(n))
+        every = result if whole is None else whole
+        ring = structure_outline(every.desired[k, :, :2]) if every.n_robots >= 3 else list(range(every.n_robots))
         ring = [*ring, ring[0]] if len(ring) > 2 else ring
-        d = result.desired[k, ring, :2]
-        p = result.pose[k, ring, :2]
+        d = every.desired[k, ring, :2]
+        p = every.pose[k, ring, :2]
         ax.fill(d[:, 0], d[:, 1], facecolor=STRUCTURE_COLOR, alpha=0.07, lw=0, zorder=1)
         ax.plot(d[:, 0], d[:, 1], color=STRUCTURE_COLOR, lw=0.8, ls="-.", zorder=5)
         ax.plot(p[:, 0], p[:, 1], color="0.6", lw=0.7, zorder=5)
@@ -256,7 +273,7 @@ def draw_paths(
                 ax.annotate("", xy=(float(b[0]), float(b[1])), xytext=(float(a[0]), float(a[1])), zorder=6,
                             arrowprops={"arrowstyle": "-|>", "color": "k", "lw": 0.8, "ls": ":",
                                         "shrinkA": 0, "shrinkB": 1, "mutation_scale": 7})
-    x0, x1, y0, y1 = path_extent(result, window) if extent is None else extent
+    x0, x1, y0, y1 = path_extent(result if whole is None else whole, window) if extent is None else extent
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal", adjustable="box")
@@ -332,13 +349,16 @@ def _figure_legend(fig: Figure, rows: Sequence[list[Any]], ncol: int = 4) -> Non
 
 @_styled
 def paths_figure(
-    result: Result, *, zoom: tuple[float, float] | None = None, title: str = "", shapes_at: Sequence[float] = ()
+    result: Result, *, zoom: tuple[float, float] | None = None, title: str = "", shapes_at: Sequence[float] = (),
+    whole: Result | None = None,
 ) -> Figure:
     """Figure like the paper's Figures 5, 6, 8, 9: (a) whole paths, (b) the paths over the time window
-    ``zoom`` (the paper's "zoomed-in part of the paths during the perturbation")."""
+    ``zoom`` (the paper's "zoomed-in part of the paths during the perturbation"). ``whole``: as for
+    :func:`draw_paths` (``result`` a sample of its robots)."""
     windows: list[tuple[float, float] | None] = [None] if zoom is None else [None, zoom]
-    fig, axes = _panel_grid([_ratio(path_extent(result, w)) for w in windows], legend=True)
-    groups = [draw_paths(result, ax, window=w, shapes_at=shapes_at, legend=False)
+    fig, axes = _panel_grid([_ratio(path_extent(result if whole is None else whole, w)) for w in windows],
+                            legend=True)
+    groups = [draw_paths(result, ax, window=w, shapes_at=shapes_at, legend=False, whole=whole)
               for ax, w in zip(axes, windows, strict=True)]
     if zoom is not None:
         axes[0].set_title("(a) whole paths", loc="left")
@@ -380,15 +400,19 @@ def paths_comparison_figure(
 
 @_styled
 def index_figure(results: Mapping[str, Result], *, title: str = "", log: bool = False,
-                 window: tuple[float, float] | None = None) -> Figure:
+                 window: tuple[float, float] | None = None, index: Mapping[str, np.ndarray] | None = None,
+                 ylabel: str | None = None) -> Figure:
     """Formation index I(t), Eq. (43), of several results (Figures 7, 10, 13), one line style each, the
-    perturbations marked."""
+    perturbations marked. ``index``: the values to draw for a key, already computed (I(t), or the edge
+    index I_E(t) of a large run: :class:`vsform.result.RunIndex`), instead of computing (43);
+    ``ylabel``: the axis' label (default I)."""
     fig, ax = plt.subplots(figsize=(6.4, 3.0), layout="constrained")
     times: set[float] = set()
     for k, (label, r) in enumerate(results.items()):
         m = _mask(r.t, window)
         color, ls = series_style(k)
-        ax.plot(r.t[m], formation_index(r)[m], color=color, ls=ls, lw=1.1, label=label)
+        values = index[label] if index is not None and label in index else formation_index(r)
+        ax.plot(r.t[m], np.asarray(values)[m], color=color, ls=ls, lw=1.1, label=label)
         times |= {tj for tj, _ in _jumps(r) if window is None or window[0] <= tj <= window[1]}
     first = next(iter(results.values()), None)
     span = None
@@ -397,7 +421,7 @@ def index_figure(results: Mapping[str, Result], *, title: str = "", log: bool = 
         ax.set_xlim(*span)
     _perturbation_lines(ax, sorted(times), text=True, span=span)
     ax.set_xlabel(LABELS["t"])
-    ax.set_ylabel(LABELS["I"])
+    ax.set_ylabel(LABELS["I"] if ylabel is None else ylabel)
     if log:
         ax.set_yscale("log")
     else:
@@ -410,15 +434,24 @@ def index_figure(results: Mapping[str, Result], *, title: str = "", log: bool = 
 
 
 @_styled
-def errors_figure(result: Result, *, title: str = "") -> Figure:
-    """Tracking errors over time: ||(xe, ye)|| and thetae per robot, Eq. (14); perturbations marked."""
+def errors_figure(result: Result, *, title: str = "", bands: Result | None = None) -> Figure:
+    """Tracking errors over time: ||(xe, ye)|| and thetae per robot, Eq. (14); perturbations marked.
+    ``bands``: the run of which ``result`` holds a sample of the robots: grey bands of all its robots
+    (:func:`draw_bands`) behind the sample's lines, and the axis' range of all of them."""
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 4.4), sharex=True, layout="constrained")
     pos = tracking_error_norm(result)
     names = robot_names(result)
+    key: list[Any] = []
+    if bands is not None:
+        every = tracking_error_norm(bands)
+        key = draw_bands(axes[0], bands.t, every)
+        draw_bands(axes[1], bands.t, bands.error[..., 2])
     for i in range(result.n_robots):
         axes[0].plot(result.t, pos[:, i], color=robot_color(i), lw=0.9, label=names[i])
         axes[1].plot(result.t, result.error[:, i, 2], color=robot_color(i), lw=0.9)
     axes[0].set_ylabel(LABELS["e_pos"])
+    if bands is not None:
+        pos = every
     finite = pos[np.isfinite(pos)]
     positive = finite[finite > 0]
     if positive.size and positive.size == finite.size:  # a logarithmic axis down to the smallest error
@@ -436,25 +469,52 @@ def errors_figure(result: Result, *, title: str = "") -> Figure:
         _perturbation_lines(ax, times)
         if result.n_t:
             ax.set_xlim(float(result.t[0]), float(result.t[-1]))
-    _figure_legend(fig, [robot_handles(result) + ([Line2D([], [], color="0.45", lw=0.8, ls=":",
-                                                          label="perturbation")] if times else [])], ncol=8)
+    _figure_legend(fig, [robot_handles(result) + key + ([Line2D([], [], color="0.45", lw=0.8, ls=":",
+                                                                label="perturbation")] if times else [])], ncol=8)
     if title:
         fig.suptitle(title)
     return fig
 
 
+BAND_PERCENTILES = (0.0, 5.0, 50.0, 95.0, 100.0)
+"""The percentiles over the robots, at each time, that :func:`draw_bands` draws: min-max, 5-95 %, median."""
+
+
+def draw_bands(ax: Any, t: np.ndarray, values: np.ndarray) -> list[Any]:
+    """Grey bands of a signal of every robot, (n_t, N): at each time its min-max (light), 5-95 % (darker)
+    and median (dashed) over the robots (:data:`BAND_PERCENTILES`, NaN ignored). Returns the legend entries."""
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a time at which every value is NaN
+        lo, p5, mid, p95, hi = np.nanpercentile(values, BAND_PERCENTILES, axis=1)
+    n = values.shape[1]
+    ax.fill_between(t, lo, hi, color="0.88", lw=0, zorder=0)
+    ax.fill_between(t, p5, p95, color="0.72", lw=0, zorder=0.5)
+    ax.plot(t, mid, color="0.25", lw=0.8, ls="--", zorder=6)
+    return [Patch(facecolor="0.88", label=f"all {n} robots: min-max"), Patch(facecolor="0.72", label="5-95 %"),
+            Line2D([], [], color="0.25", lw=0.8, ls="--", label="median")]
+
+
 @_styled
-def inputs_figure(result: Result, *, title: str = "") -> Figure:
+def inputs_figure(result: Result, *, title: str = "", bands: Result | None = None) -> Figure:
     """Inputs over time: (v, omega) of the kinematic law (16); for the dynamic law, the velocities
-    (v, omega) and its inputs (F, tau) of Eq. (36). Perturbations marked."""
+    (v, omega) and its inputs (F, tau) of Eq. (36). Perturbations marked. ``bands``: as for
+    :func:`errors_figure`."""
     rows = 4 if result.force is not None else 2
     fig, axes = plt.subplots(rows, 1, figsize=(7.0, 1.55 * rows + 0.7), sharex=True, layout="constrained")
     labels = [LABELS["v"], LABELS["omega"], LABELS["F"], LABELS["tau"]]
     columns = [result.velocity[..., 0], result.velocity[..., 1]]
     if result.force is not None:
         columns += [result.force[..., 0], result.force[..., 1]]
+    key: list[Any] = []
+    if bands is not None:
+        every = [bands.velocity[..., 0], bands.velocity[..., 1]]
+        if bands.force is not None:
+            every += [bands.force[..., 0], bands.force[..., 1]]
+        for ax, col in zip(axes, every, strict=True):
+            key = draw_bands(ax, bands.t, col)
+        columns = every  # the axis' scale: of every robot
     for i in range(result.n_robots):
-        for ax, col in zip(axes, columns, strict=True):
+        for ax, col in zip(axes, _columns(result), strict=True):
             ax.plot(result.t, col[:, i], color=robot_color(i), lw=0.8)
     times = [tj for tj, _ in _jumps(result)]
     for ax, lbl, col in zip(axes, labels, columns, strict=False):
@@ -466,8 +526,8 @@ def inputs_figure(result: Result, *, title: str = "") -> Figure:
             ax.set_xlim(float(result.t[0]), float(result.t[-1]))
     axes[-1].set_xlabel(LABELS["t"])
     fig.align_ylabels(axes)
-    _figure_legend(fig, [robot_handles(result) + ([Line2D([], [], color="0.45", lw=0.8, ls=":",
-                                                          label="perturbation")] if times else [])], ncol=8)
+    _figure_legend(fig, [robot_handles(result) + key + ([Line2D([], [], color="0.45", lw=0.8, ls=":",
+                                                                label="perturbation")] if times else [])], ncol=8)
     if title:
         fig.suptitle(title)
     return fig

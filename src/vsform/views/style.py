@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from vsform.errors import ScenarioError
 from vsform.result import Result
 
@@ -50,6 +52,8 @@ LABELS = {
     "y": "$y$ [m]",
     "t": "$t$ [s]",
     "I": "$I$ [m$^2$]",
+    "I_E": "$I_E$ [m$^2$]",
+    "I_both": "$I$, $I_E$ [m$^2$]",
     "e_pos": r"$\|(x_e, y_e)\|$ [m]",
     "theta_e": r"$\theta_e$ [rad]",
     "v": "$v$ [m/s]",
@@ -78,6 +82,34 @@ RC = {
 
 FIGURE_FORMATS = ("png", "pdf", "svg")
 """Formats a figure can be written in: PNG (raster) and the vector formats PDF and SVG."""
+
+
+FIGURE_ROBOTS = 200
+"""With more robots than this, the figures of a run draw a seeded sample of this many (:func:`robot_sample`)
+-- paths, errors, inputs -- with bands over every robot where they are cheap (percentiles at each time), and
+say so in the figure (:func:`sample_note`) and on the console."""
+
+SAMPLE_SEED = 0
+"""Seed of the robots a figure samples (numpy default_rng): the same robots in every figure and every run."""
+
+
+def robot_sample(n_robots: int, keep: Sequence[int] = (), limit: int = FIGURE_ROBOTS,
+                 seed: int = SAMPLE_SEED) -> np.ndarray | None:
+    """The robots (0-based, sorted) a figure draws: None (every one) for at most ``limit`` robots; else
+    ``limit`` of them -- the robots of ``keep`` first (the perturbed ones, so that their jumps are drawn),
+    then a seeded choice of the others."""
+    if n_robots <= limit:
+        return None
+    kept = np.unique(np.asarray([k for k in keep if 0 <= k < n_robots], dtype=np.int64))[:limit]
+    rest = np.setdiff1d(np.arange(n_robots), kept, assume_unique=True)
+    chosen = np.random.default_rng(seed).choice(rest, size=limit - kept.size, replace=False)
+    return np.sort(np.concatenate([kept, chosen]))
+
+
+def sample_note(shown: int, n_robots: int, bands: bool = True) -> str:
+    """The note of a figure that draws ``shown`` of ``n_robots`` robots."""
+    note = f"showing {shown} of {n_robots} robots (a seeded sample)"
+    return note + (f"; grey bands: all {n_robots} robots (min-max, 5-95 %, median)" if bands else "")
 
 
 def robot_color(i: int) -> str:

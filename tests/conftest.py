@@ -13,6 +13,27 @@ from vsform.config.load import scenario_from_dict
 from vsform.config.scenario import Scenario
 
 
+def small_yaml(name: str, duration: float, *, perturbed: bool = True, right: str = "right") -> str:
+    """The command-line tests' three robots on a path graph, as scenario text (one place for all of them):
+    non-unit gains, a turning centre and, when ``perturbed``, a push on the middle robot at t = 2 s."""
+    text = f"""\
+name: {name}
+duration: {duration:g}
+output_step: 0.1
+reference: {{type: unicycle, v: 1.1, omega: "0.3*sin(0.5*t) + 0.1"}}
+defaults:
+  gains: {{c_x: 1.7, c_y: 9, c_theta: 1.3}}
+robots:
+  - {{name: left, pose: [0.2, 0.9, 0.1], place: [0, 1]}}
+  - {{name: mid, pose: [0.1, -0.1, 0.0], place: [0, 0]}}
+  - {{name: {right}, pose: [-0.2, -1.1, 0.2], place: [0, -1]}}
+graph:
+  topology: path
+  coupling: {{ct_x: 0.6, ct_y: 4, ct_theta: 0.35}}
+"""
+    return text + ("perturbations:\n  - {time: 2, robot: mid, displacement: [0.3, 0.1]}\n" if perturbed else "")
+
+
 def triangle_dict(law: str = "kinematic", duration: float = 20.0, coupled: bool = True, **extra) -> dict:
     """Section-4-like triangle with non-unit gains and a turning unicycle virtual centre."""
     robots = [

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import small_yaml
 from typer.testing import CliRunner
 
 from vsform import cli
@@ -30,23 +31,7 @@ from vsform.sim.check import check
 ROOT = Path(__file__).resolve().parents[1]
 MALFORMED = sorted((ROOT / "tests" / "malformed").iterdir())
 
-SMALL = """\
-name: cli-small
-duration: 4
-output_step: 0.1
-reference: {type: unicycle, v: 1.1, omega: "0.3*sin(0.5*t) + 0.1"}
-defaults:
-  gains: {c_x: 1.7, c_y: 9, c_theta: 1.3}
-robots:
-  - {name: left, pose: [0.2, 0.9, 0.1], place: [0, 1]}
-  - {name: mid, pose: [0.1, -0.1, 0.0], place: [0, 0]}
-  - {name: right, pose: [-0.2, -1.1, 0.2], place: [0, -1]}
-graph:
-  topology: path
-  coupling: {ct_x: 0.6, ct_y: 4, ct_theta: 0.35}
-perturbations:
-  - {time: 2, robot: mid, displacement: [0.3, 0.1]}
-"""
+SMALL = small_yaml("cli-small", 4)
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import triangle_dict
+from conftest import small_yaml, triangle_dict
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
@@ -69,21 +69,7 @@ def metrics_registered():
         registry.unregister(registry.METRICS, key)
 
 
-SMALL = """\
-name: metrics-small
-duration: 3
-output_step: 0.1
-reference: {type: unicycle, v: 1.1, omega: "0.3*sin(0.5*t) + 0.1"}
-defaults:
-  gains: {c_x: 1.7, c_y: 9, c_theta: 1.3}
-robots:
-  - {name: left, pose: [0.2, 0.9, 0.1], place: [0, 1]}
-  - {name: mid, pose: [0.1, -0.1, 0.0], place: [0, 0]}
-  - {name: right, pose: [-0.2, -1.1, 0.2], place: [0, -1]}
-graph:
-  topology: path
-  coupling: {ct_x: 0.6, ct_y: 4, ct_theta: 0.35}
-"""
+SMALL = small_yaml("metrics-small", 3, perturbed=False)
 
 
 def write_scenario(tmp_path: Path, metrics: list[str]) -> Path:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import typer
+from conftest import small_yaml
 from typer.testing import CliRunner
 
 from vsform import __version__
@@ -20,23 +21,7 @@ from vsform.cli.helptext import ORDER
 from vsform.cli.outcome import DIVERGENCE_FACTOR
 from vsform.result import load_result
 
-SMALL = """\
-name: first-hour
-duration: 4
-output_step: 0.1
-reference: {type: unicycle, v: 1.1, omega: "0.3*sin(0.5*t) + 0.1"}
-defaults:
-  gains: {c_x: 1.7, c_y: 9, c_theta: 1.3}
-robots:
-  - {name: left, pose: [0.2, 0.9, 0.1], place: [0, 1]}
-  - {name: mid, pose: [0.1, -0.1, 0.0], place: [0, 0]}
-  - {name: right, pose: [-0.2, -1.1, 0.2], place: [0, -1]}
-graph:
-  topology: path
-  coupling: {ct_x: 0.6, ct_y: 4, ct_theta: 0.35}
-perturbations:
-  - {time: 2, robot: mid, displacement: [0.3, 0.1]}
-"""
+SMALL = small_yaml("first-hour", 4)
 
 RUN_FILES = {"result.nc", "trajectory.csv", "index.csv", "summary.json", "scenario.yaml"}
 

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import small_yaml
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
@@ -42,21 +43,7 @@ from vsform.cli import app, files
 from vsform.errors import DamagedFileError, OutputBusyError
 from vsform.result import CHECKSUM_ATTR, Result, load_result
 
-SMALL = """\
-name: debris-small
-duration: 1
-output_step: 0.1
-reference: {type: unicycle, v: 1.1, omega: "0.3*sin(0.5*t) + 0.1"}
-defaults:
-  gains: {c_x: 1.7, c_y: 9, c_theta: 1.3}
-robots:
-  - {name: left, pose: [0.2, 0.9, 0.1], place: [0, 1]}
-  - {name: mid, pose: [0.1, -0.1, 0.0], place: [0, 0]}
-  - {name: ríght, pose: [-0.2, -1.1, 0.2], place: [0, -1]}
-graph:
-  topology: path
-  coupling: {ct_x: 0.6, ct_y: 4, ct_theta: 0.35}
-"""
+SMALL = small_yaml("debris-small", 1, perturbed=False, right="ríght")
 
 # A run that lasts (a tight tolerance over a long duration) while its check stays quick: it is killed.
 LONG = SMALL.replace("name: debris-small", "name: debris-long").replace("duration: 1", "duration: 10000").replace(

@@ -17,7 +17,16 @@ import math
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BeforeValidator, Discriminator, Field, Tag, ValidationInfo, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from vsform import registry
@@ -259,6 +268,8 @@ class PathCentre(_Model):
 
 def _reference_tag(value: Any) -> str | None:
     """Which model a ``reference`` is: the paper's two by their ``type``, anything else a registered one."""
+    if not isinstance(value, (dict, BaseModel)):
+        return "unicycle"  # not a mapping at all: the model's own message ("expected a mapping")
     kind = value.get("type") if isinstance(value, dict) else getattr(value, "type", None)
     if kind is None:
         return None  # no type and keys of neither: the union's own message

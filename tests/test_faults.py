@@ -157,7 +157,7 @@ def test_sigterm_stops_a_pool_sweep_like_sigint_with_its_table_and_resumes(tmp_p
         proc.send_signal(signal.SIGTERM)
         code = proc.wait(timeout=60)
         assert code == 130, log.read_text()[-2000:]  # as for Ctrl-C
-        assert "interrupted" in log.read_text()
+        assert "interrupted by SIGTERM" in log.read_text() and "the same command resumes" in log.read_text()
         assert wait_gone(below, 15) == [], f"left behind: {alive(below)}"
     finally:
         stop(proc, below)
@@ -183,7 +183,7 @@ def test_sigterm_in_process_raises_sweep_interrupted_after_writing_the_table(tmp
     assert signal.getsignal(signal.SIGTERM) == before  # restored
     exc = info.value
     assert exc.signal_name == "SIGTERM" and (exc.done, exc.total) == (1, 4)
-    assert "stopped by SIGTERM: 1 of 4 runs done" in str(exc) and "resumes" in str(exc)
+    assert "interrupted by SIGTERM: 1 of 4 runs done" in str(exc) and "resumes" in str(exc)
     assert len((tmp_path / "out" / "table.csv").read_text().splitlines()) == 2
     assert isinstance(exc, KeyboardInterrupt)  # callers that catch Ctrl-C catch it
 

@@ -62,7 +62,9 @@ def guarded(func: Callable[[], int], *, interrupted: str = INTERRUPTED) -> None:
         head, text, status = _failure(exc)
         console.print(f"[red]{head}[/red] {escape(text)}", highlight=False, soft_wrap=not isinstance(exc, MemoryError))
         raise typer.Exit(status) from None
-    except KeyboardInterrupt:
-        console.print(interrupted)
+    except KeyboardInterrupt as exc:
+        # an interrupt that says what it kept (a sweep: its signal, the runs done, that it resumes) says it
+        text = str(exc) if exc.args and str(exc).strip() else interrupted
+        console.print(escape(text), highlight=False, soft_wrap=True)
         raise typer.Exit(130) from None
     raise typer.Exit(code)

@@ -568,7 +568,7 @@ def run_sweep(
     if stopped:
         name = how.get("signal", "SIGINT")
         table = directory / "table.csv"
-        raise SweepInterrupted(f"stopped by {name}: {len(records)} of {len(specs)} runs done, in {table}; the same "
+        raise SweepInterrupted(f"interrupted by {name}: {len(records)} of {len(specs)} runs done, in {table}; the same "
                                "command resumes the rest", done=len(records), total=len(specs), table=table,
                                signal_name=name) from None
     return SweepOutcome(directory, len(specs), len(records) - len(done), len(done),

@@ -8,6 +8,7 @@ seed: 0                  # seed of every random choice (e.g. graph.topology: ran
 duration: 40             # simulated time [s]
 output_step: 0.1         # output grid [s]
 law: kinematic           # kinematic (16) | dynamic (36)
+# controller: {type: KEY, parameters: {}}   # a law of your own instead of (16)/(36): docs/extending.md
 tracking_only: false     # true: every coupling gain 0 (robots only track their own places)
 
 reference:               # the virtual centre; type unicycle (v, omega) or path (x(t), y(t))

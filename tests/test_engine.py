@@ -402,8 +402,10 @@ def test_engine_accepts_exactly_the_scenarios_simulate_runs_as_the_ideal_loop(pa
             Ensemble.from_scenarios([sc])
 
 
-def test_engine_accepts_tracking_only_and_ignores_mujoco_only_plant_settings():
+def test_engine_accepts_tracking_only_and_no_plant_key_is_without_an_effect():
     """tracking_only is the law with zero couplings (implemented); friction or timestep of an ideal plant
-    change nothing in (10)/(29)."""
+    would change nothing in (10)/(29), so they are refused where they are written (no key without an
+    effect), and the engine's check covers every plant key."""
     assert unsupported_features(triangle(tracking_only=True)) == []
-    assert unsupported_features(triangle(plant={"type": "ideal", "friction": 2.0, "timestep": 0.002})) == []
+    with pytest.raises(ScenarioError, match="plant: timestep: a setting of the mujoco plant"):
+        triangle(plant={"type": "ideal", "friction": 2.0, "timestep": 0.002})

@@ -309,3 +309,184 @@ def test_check_verdicts_do_not_depend_on_n_and_a_1e5_check_fits_a_memory_bound()
     assert peak < 256 * 2**20, f"{peak / 2**20:.0f} MB traced"
     pe = next(c for c in report.conditions if "persistently" in c.name)
     assert math.isfinite(pe.values["log_mu"]) and pe.values["geometric_mean"] > 0.05
+
+
+# --- vsform run at swarm scale (issue 18 item 4): the engine, one index, bounded outputs, sampled figures ----------
+
+
+def test_the_rule_sends_a_large_generated_formation_to_the_fixed_step_engine():
+    from vsform.sim.run import ENGINE_FROM, engine_route, engine_step
+
+    assert engine_step(scenario_from_dict(ring(ENGINE_FROM - 1), "x")) is None  # solve_ivp, as before
+    assert engine_step(scenario_from_dict(ring(ENGINE_FROM), "x")) == 0.01  # output_step 0.05: h = 0.01
+    assert engine_step(scenario_from_dict({**ring(2000), "output_step": 0.015, "duration": 3.0}, "x")) == 0.0075
+    assert engine_step(scenario_from_dict({**ring(2000), "output_step": 0.015}, "x")) == 0.005  # 20 s: 0.0075 no
+    assert engine_step(scenario_from_dict({**ring(2000), "integrator": {"max_step": 0.005}}, "x")) == 0.005
+    route = engine_route(scenario_from_dict(ring(2000), "x"))
+    assert route is not None and "fixed-step engine" in route.describe() and "h = 0.01 s" in route.describe()
+    with pytest.raises(ScenarioError, match=r"duration: a generated formation of 2000 robots .* duration = "
+                                            r"20.005 s is not a multiple of it"):
+        engine_step(scenario_from_dict({**ring(2000), "duration": 20.005, "integrator": {"max_step": 0.01}}, "x"))
+
+
+def test_a_generated_file_is_a_scenario_not_a_sweep():
+    from vsform.config.load import expect_kind, file_kind
+
+    assert file_kind(ring(10)) == "scenario"
+    with pytest.raises(ScenarioError, match="this is a scenario, not a sweep file"):
+        expect_kind(ring(10), "big.yaml", "sweep")
+
+
+def test_the_engine_keys_a_formation_by_its_shape_without_a_function_per_robot():
+    from vsform.engine.ensemble import Ensemble, formation_key
+
+    a, b = (build_system(scenario_from_dict(ring(3000), "x")) for _ in range(2))
+    assert formation_key(a) == formation_key(b)
+    assert "funcs" not in a.formation.shape.__dict__  # no TimeFunction built per robot
+    ens = Ensemble.from_systems([a, b], 20.0, 0.05)
+    assert len(ens.formations) == 1 and ens.formations[0].places is not None
+    moved = build_system(scenario_from_dict(ring(3000, radius=2.5), "x"))
+    assert formation_key(moved) != formation_key(a)
+
+
+def test_a_result_is_saved_streamed_as_the_file_xarray_writes_and_its_csv_byte_for_byte(tmp_path):
+    import xarray as xr
+
+    from vsform.io import write_table
+    from vsform.result import CHECKSUM_ATTR, content_checksum, load_result
+    from vsform.sim.run import simulate
+
+    for law in ("kinematic", "dynamic"):
+        r = simulate(scenario_from_dict({**ring(7), "duration": 1.0, "output_step": 0.25, "law": law}, "x"))
+        r.save(tmp_path / "mine.nc")
+        ds = r.to_xarray()
+        ds.attrs["vsform_format"] = 2
+        ds.attrs[CHECKSUM_ATTR] = content_checksum(ds)
+        ds.to_netcdf(tmp_path / "xr.nc", engine="scipy")
+        with xr.open_dataset(tmp_path / "mine.nc", engine="scipy") as a, \
+                xr.open_dataset(tmp_path / "xr.nc", engine="scipy") as b:
+            assert a.identical(b)
+            for name in b.variables:
+                assert a[name].attrs == b[name].attrs and a[name].encoding["dtype"] == b[name].encoding["dtype"]
+        back = load_result(tmp_path / "mine.nc")
+        for name in ("t", "pose", "velocity", "desired", "desired_velocity", "error", "place", "force"):
+            x, y = getattr(r, name), getattr(back, name)
+            assert (x is None and y is None) or np.array_equal(x, y)
+        cols, table = r.trajectory_table()
+        write_table(tmp_path / "ref.csv", cols, table, int_columns={1})
+        for rows in (1, 5, 7, 20, 65536):  # within a sample, whole samples, all at once
+            r._write_trajectory(tmp_path / "t.csv", block_rows=rows)
+            assert (tmp_path / "t.csv").read_bytes() == (tmp_path / "ref.csv").read_bytes(), rows
+
+
+def test_saving_holds_no_copy_of_the_result(tmp_path):
+    from vsform.result import Result
+
+    n_t, n = 60, 20_000  # 144 MB of arrays
+    rng = np.random.default_rng(1)
+    pose = rng.standard_normal((n_t, n, 3))
+    r = Result(t=np.arange(n_t) * 0.1, pose=pose, velocity=pose[..., :2].copy(), desired=pose.copy(),
+               desired_velocity=pose[..., :2].copy(), error=pose.copy(), place=pose[..., :2].copy(), force=None,
+               velocity_error=None, names=tuple(f"r{i + 1}" for i in range(n)), law="kinematic")
+    arrays = sum(a.nbytes for a in (r.pose, r.velocity, r.desired, r.desired_velocity, r.error, r.place))
+    tracemalloc.start()
+    try:
+        r.save(tmp_path / "big.nc")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < arrays / 4, f"{peak / 2**20:.0f} MB traced saving {arrays / 2**20:.0f} MB"
+
+
+def test_a_large_run_draws_a_seeded_sample_of_its_robots_with_the_perturbed_ones():
+    from vsform.result import Result
+    from vsform.views.plot import sample_of
+    from vsform.views.style import FIGURE_ROBOTS, robot_sample
+
+    assert robot_sample(FIGURE_ROBOTS) is None
+    a = robot_sample(5000, keep=[4321])
+    assert a is not None and a.size == FIGURE_ROBOTS and 4321 in a and np.array_equal(a, robot_sample(5000, [4321]))
+    n = 1000
+    z = np.zeros((3, n, 3))
+    r = Result(t=np.arange(3.0), pose=z, velocity=z[..., :2], desired=z, desired_velocity=z[..., :2], error=z,
+               place=z[..., :2], force=None, velocity_error=None, names=tuple(f"r{i + 1}" for i in range(n)),
+               law="kinematic", scenario={"name": "s", "perturbations": [
+                   {"time": 1.0, "robot": 777, "delta": [1, 0, 0]}, {"time": 2.0, "robot": "r900"}]})
+    s = sample_of(r)
+    assert s is not None and s.n_robots == FIGURE_ROBOTS and {"r777", "r900"} <= set(s.names)
+    robots = [p["robot"] for p in s.scenario["perturbations"]]
+    assert [s.names[k - 1] for k in robots] == ["r777", "r900"]
+
+
+def test_vsform_run_of_2000_generated_robots_end_to_end(tmp_path, monkeypatch):
+    """`vsform run` (in process) of a 2000-robot generated ring: the engine runs it, each index is computed once,
+    summary.json has formation_index_edges and a bounded robot table, the figures say they show a sample, and
+    result.nc is what vsform.simulate gives."""
+    import json
+
+    import yaml
+    from PIL import Image
+    from typer.testing import CliRunner
+
+    import vsform.result as result_module
+    from vsform.cli import app
+    from vsform.config.load import load_scenario
+    from vsform.result import load_result
+    from vsform.sim.run import simulate
+
+    path = tmp_path / "big.yaml"
+    path.write_text(yaml.safe_dump({**ring(2000), "duration": 4.0, "output_step": 0.5}))
+    calls = {"full": 0, "edges": 0}
+    full, edges = result_module.formation_index_of, result_module.edge_formation_index_of
+
+    def count_full(*a: Any, **k: Any) -> Any:
+        calls["full"] += 1
+        return full(*a, **k)
+
+    def count_edges(*a: Any, **k: Any) -> Any:
+        calls["edges"] += 1
+        return edges(*a, **k)
+
+    monkeypatch.setattr(result_module, "formation_index_of", count_full)
+    monkeypatch.setattr(result_module, "edge_formation_index_of", count_edges)
+    out = tmp_path / "run"
+    res = CliRunner().invoke(app, ["run", str(path), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert calls == {"full": 1, "edges": 1}  # summary, index.csv, the index figure and the console share them
+    assert "run on the fixed-step engine" in res.output and "showing 200 of 2000 robots" in res.output
+    assert "I_E (over the graph's 2000 edges) peak" in res.output
+
+    summary = json.loads((out / "summary.json").read_text())
+    edge, full43 = summary["formation_index_edges"], summary["formation_index"]
+    assert edge["edges"] == 2000 and full43 is not None and 0 < edge["peak"] <= full43["peak"]
+    index = np.loadtxt(out / "index.csv", delimiter=",", skiprows=1)
+    assert (out / "index.csv").read_text().splitlines()[0] == "t,I,I_E"
+    assert edge["final"] == index[-1, 2] and full43["final"] == index[-1, 1]
+    assert len(summary["robots"]) == 100 and summary["robot_statistics"]["robots"] == 2000
+    worst = [r["max_position_error_m"] for r in summary["robots"]]
+    stats = summary["robot_statistics"]["max_position_error_m"]
+    assert worst == sorted(worst, reverse=True) and worst[0] == stats["max"]
+    assert summary["solver"]["driver"] == "vsform.engine" and summary["solver"]["step"] == 0.01
+    assert {"check", "build", "engine", "record", "index", "write", "figures"} <= set(summary["timings_s"])
+
+    for stem in ("paths", "errors", "inputs"):
+        with Image.open(out / "figures" / f"{stem}.png") as im:
+            assert "showing 200 of 2000 robots" in im.text["Description"], stem
+
+    got = load_result(out / "result.nc")
+    want = simulate(load_scenario(path))
+    for name in ("t", "pose", "velocity", "desired", "desired_velocity", "error", "place"):
+        assert np.array_equal(getattr(got, name), getattr(want, name)), name
+    assert got.names == want.names and got.info["solver"]["driver"] == "vsform.engine"
+
+
+def test_a_run_on_the_engine_is_sized_by_its_heading_table_not_a_jacobian():
+    from vsform.sim.budget import TooLargeError, check_fits, estimate
+
+    sc = scenario_from_dict({**ring(100_000), "integrator": {"method": "BDF"}}, "x")
+    adaptive, engine = estimate(sc), estimate(sc, engine=True)
+    assert adaptive.solver_bytes > 10**12  # BDF's dense Jacobian of 3e5 states
+    assert engine.solver_bytes == 16 * 100_000 * (20.0 / 0.01 + 200)  # the table, held twice while it grows
+    assert engine.total_bytes < adaptive.total_bytes
+    with pytest.raises(TooLargeError, match="continuation table"):
+        check_fits(sc, available=engine.total_bytes - 1, engine=True)

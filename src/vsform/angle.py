@@ -46,8 +46,10 @@ class AngleContinuation:
         self._t0 = float(t0)
         self._base_step = self._step = float(step)
         self._label = label
-        self._grid = np.array([self._t0])
-        self._table = np.asarray(wrapped(self._grid), dtype=float)
+        first = np.asarray(wrapped(np.array([self._t0])), dtype=float)
+        self._n = 1
+        self._gbuf = np.array([self._t0])
+        self._tbuf = first.astype(np.float32)
         self._extend(self._t0 + 100.0 * self._step)
 
     def _extend(self, t_max: float) -> None:
@@ -68,7 +70,7 @@ class AngleContinuation:
             if not finite.all():
                 k = int(np.argmin(finite))
                 if grid[k] > t_max:  # beyond what was asked for: tabulate up to there, no further
-                    self._append(grid[:k], np.unwrap(np.concatenate([self._table[-1:], raw[:k]], axis=0),
+                    self._append(grid[:k], np.unwrap(np.concatenate([self._table[-1:].astype(float), raw[:k]], axis=0),
                                                      axis=0)[1:])
                     return
                 col = int(np.argmin(np.isfinite(raw.reshape(n_new, -1)[k])))
@@ -78,7 +80,7 @@ class AngleContinuation:
                     "of blows up there (is every expression of the scenario finite over the run?)",
                     time=float(grid[k]), robot=col + 1 if self._table.ndim == 2 else None,
                 )
-            seq = np.unwrap(np.concatenate([self._table[-1:], raw], axis=0), axis=0)
+            seq = np.unwrap(np.concatenate([self._table[-1:].astype(float), raw], axis=0), axis=0)
             jumps = np.abs(np.diff(seq, axis=0)).reshape(n_new, -1)
             bad = np.nonzero(np.nanmax(jumps, axis=1, initial=0.0) > 1.0)[0]
             if bad.size == 0:
@@ -98,10 +100,35 @@ class AngleContinuation:
                 )
             self._step /= 8.0
 
+    @property
+    def _grid(self) -> np.ndarray:
+        return self._gbuf[: self._n]
+
+    @property
+    def _table(self) -> np.ndarray:
+        return self._tbuf[: self._n]
+
     def _append(self, grid: np.ndarray, values: np.ndarray) -> None:
-        if grid.size:
-            self._grid = np.concatenate([self._grid, grid])
-            self._table = np.concatenate([self._table, values], axis=0)
+        """Append rows in place (capacity grown by a quarter: one table's worth of memory, not two copies).
+
+        The table is float32: it only chooses the branch ``2 pi k`` of a wrapped angle (the angle itself
+        is returned exactly, in float64, from its wrapped value), and the continuation keeps neighbouring
+        grid values within 1 rad -- far from the pi at which a rounding of 1e-7 relative could change k.
+        """
+        m = grid.size
+        if not m:
+            return
+        n = self._n
+        if n + m > self._gbuf.size:
+            cap = max(n + m, int(1.25 * self._gbuf.size) + 64)
+            gbuf = np.empty(cap)
+            gbuf[:n] = self._gbuf[:n]
+            tbuf = np.empty((cap, *self._tbuf.shape[1:]), dtype=np.float32)
+            tbuf[:n] = self._tbuf[:n]
+            self._gbuf, self._tbuf = gbuf, tbuf
+        self._gbuf[n : n + m] = grid
+        self._tbuf[n : n + m] = values
+        self._n = n + m
 
     def table(self, t_max: float) -> tuple[np.ndarray, np.ndarray]:
         """The continuation table, extended to cover [t0, t_max]: (grid (n_g,), unwrapped angles (n_g, ...))."""
@@ -117,6 +144,6 @@ class AngleContinuation:
         idx = np.clip(np.searchsorted(self._grid, t), 1, len(self._grid) - 1)
         t_a, t_b = self._grid[idx - 1], self._grid[idx]
         w = ((t - t_a) / (t_b - t_a)).reshape((-1,) + (1,) * (self._table.ndim - 1))
-        approx = (1.0 - w) * self._table[idx - 1] + w * self._table[idx]
+        approx = (1.0 - w) * self._table[idx - 1].astype(float) + w * self._table[idx].astype(float)
         k = np.round((approx - wrapped_values) / TWO_PI)
         return wrapped_values + TWO_PI * k

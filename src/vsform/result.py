@@ -220,23 +220,24 @@ class Result:
         write_table(directory / "index.csv", cols, np.column_stack(values))
 
     def _write_trajectory(self, path: Path, block_rows: int = 65536) -> None:
-        """``trajectory.csv``, streamed: blocks of whole time samples (about ``block_rows`` rows), each
-        formatted column by column (``repr`` of every float: the shortest round trip) and written."""
+        """``trajectory.csv``, streamed: blocks of at most ``block_rows`` rows (whole time samples, or a
+        range of robots of one sample when a sample has more rows), each formatted column by column (``repr``
+        of every float: the shortest round trip) and written."""
         cols = ["t", "robot", "x", "y", "theta", "v", "omega", "xe", "ye", "thetae"]
         n_t, n = self.n_t, self.n_robots
-        robots = [str(k) for k in range(1, n + 1)]
-        per = max(1, block_rows // max(n, 1))
+        per, width = (max(1, block_rows // max(n, 1)), n) if n <= block_rows else (1, block_rows)
         with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as f:
             f.write(",".join(cols) + "\n")
             for a in range(0, n_t, per):
                 b = min(n_t, a + per)
-                k = b - a
-                columns: list[list[str]] = [
-                    [text for text in _float_texts(self.t[a:b]) for _ in range(n)], robots * k]
-                for array, width in ((self.pose, 3), (self.velocity, 2), (self.error, 3)):
-                    for c in range(width):
-                        columns.append(_float_texts(array[a:b, :, c].reshape(-1)))
-                if n and k:
+                for lo in range(0, n, width):
+                    hi = min(n, lo + width)
+                    robots = [str(k) for k in range(lo + 1, hi + 1)]
+                    columns: list[list[str]] = [
+                        [text for text in _float_texts(self.t[a:b]) for _ in range(hi - lo)], robots * (b - a)]
+                    for array, k in ((self.pose, 3), (self.velocity, 2), (self.error, 3)):
+                        for c in range(k):
+                            columns.append(_float_texts(array[a:b, lo:hi, c].reshape(-1)))
                     f.write("\n".join(map(",".join, zip(*columns, strict=True))) + "\n")
 
 

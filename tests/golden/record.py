@@ -87,11 +87,11 @@ SLOW_S = 20.0  # a scenario that takes longer than this is shortened (OVERRIDES)
 OVERRIDES: dict[str, list[str]] = {}
 
 # Keys of summary.json that are measurements of the machine, not results.
-VOLATILE = {"wall_time_s"}
+VOLATILE = {"wall_time_s", "timings_s"}  # wall-clock times (timings_s: per stage, issue 18)
 
 # Keys that summary.json gained after the recording (issue 12: the run's outcome, its divergence bound);
 # they are no results of the recorded code, so the comparison leaves them out (test_golden checks them).
-SUMMARY_ADDED = ("outcome", "complete", "exit_code", "problems", "divergence", "failure")
+SUMMARY_ADDED = ("outcome", "complete", "exit_code", "problems", "divergence", "failure", "metrics")
 
 
 # Numbers that the check report (summary.json's "check") gained after the recording, in the values of its

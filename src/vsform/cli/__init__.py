@@ -20,6 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
@@ -46,7 +47,7 @@ from vsform.core.metrics import decay, peak, segment_bounds
 from vsform.errors import ExtensionNotice, ScenarioError, SimulationError
 from vsform.io import atomic_path
 from vsform.registry import import_extension
-from vsform.result import Result, formation_index, load_result, tracking_error_norm
+from vsform.result import Result, RunIndex, load_result, tracking_error_norm
 from vsform.runtime.config import Faults
 from vsform.runtime.launch import (
     INSECURE_TEXT,
@@ -57,14 +58,14 @@ from vsform.runtime.launch import (
     remote_instructions,
 )
 from vsform.sim.check import check
-from vsform.sim.run import simulate
+from vsform.sim.run import engine_route, simulate
 from vsform.sim.safety import safety_summary
 from vsform.studies.paper import run_paper
 from vsform.sweep import describe_plan, report_runs, run_sweep
 from vsform.version import __version__
 from vsform.views.animate import FORMATS, animate
 from vsform.views.metrics import metric_block
-from vsform.views.plot import standard_figures
+from vsform.views.plot import run_index_of, standard_figures, subsample_text
 from vsform.views.report import REPORT_NAME, report_directory, write_report, write_sweep_report
 from vsform.views.style import figure_formats
 
@@ -292,36 +293,81 @@ def _decay(t: Any, s: Any, t0: float, t1: float) -> dict[str, Any]:
             "decay_rate_per_s": d.rate, "time_to_1pct_of_peak_s": d.time_to_fraction}
 
 
+SUMMARY_ROBOTS = 100
+"""summary.json's ``robots`` lists every robot of a run of at most this many; of a larger one, the this many
+with the largest ``max_position_error_m`` (largest first), and ``robot_statistics`` sums up every robot."""
+
+_QUANTILES = {"min": 0.0, "p5": 0.05, "median": 0.5, "p95": 0.95, "max": 1.0}
+
+
+def _distribution(values: Any) -> dict[str, Any]:
+    """min, 5 %, median, 95 %, max and mean of per-robot numbers (NaN left out; ``nan`` counts them)."""
+    v = np.asarray(values, dtype=float)
+    finite = v[np.isfinite(v)]
+    out: dict[str, Any] = {k: (float(np.quantile(finite, q)) if finite.size else None) for k, q in _QUANTILES.items()}
+    out["mean"] = float(finite.mean()) if finite.size else None
+    out["not_finite"] = int(v.size - finite.size)
+    return out
+
+
+def _index_block(t: Any, series: Any, windows: list[tuple[float, float]]) -> dict[str, Any]:
+    """An index's numbers in summary.json: initial, peak (and its time), final, decay over each segment."""
+    t_peak, i_peak = peak(t, series, float(t[0]))
+    return {"initial": float(series[0]), "peak": i_peak, "peak_time_s": t_peak, "final": float(series[-1]),
+            "segments": [_decay(t, series, a, b) for a, b in windows]}
+
+
 def run_summary(result: Any, report: Any, source: str, overrides: list[str], wall_s: float,
-                failures: list[Any] | None = None) -> dict[str, Any]:
+                failures: list[Any] | None = None, *, index: RunIndex | None = None) -> dict[str, Any]:
     """The metrics of a run (index (43), per-robot errors (14), decay estimates, the scenario's own registered
     metrics) and its check report. A registered metric that fails is kept as ``{"value": null, "error": ...}``
     with its :class:`~vsform.views.metrics.MetricError` appended to ``failures`` (the run's other outputs are
-    written; the command then says so and exits 2); without ``failures`` it raises."""
+    written; the command then says so and exits 2); without ``failures`` it raises.
+
+    ``index``: the run's indices computed once (:func:`vsform.views.plot.run_index_of`; None computes them).
+    From :data:`vsform.core.metrics.EDGE_INDEX_FROM` robots on, ``formation_index_edges`` holds the index over
+    the graph's edges, and ``formation_index`` (43) is null where it was not computed
+    (:data:`vsform.result.FULL_INDEX_MAX_PAIR_SAMPLES`). Beyond :data:`SUMMARY_ROBOTS` robots, ``robots`` lists
+    the worst of them and ``robot_statistics`` the distribution over all (docs/outputs.md)."""
     t = result.t
-    index = formation_index(result)
+    index = run_index_of(result) if index is None else index
     pos = tracking_error_norm(result)
     cuts = sorted({float(p["time"]) for p in result.scenario.get("perturbations", []) if 0 < p["time"] < t[-1]})
     windows = segment_bounds(t, cuts)  # the last one: from the last perturbation to the end
-    segments = [_decay(t, index, a, b) for a, b in windows]
-    t_peak, i_peak = peak(t, index, float(t[0]))
+    n = result.n_robots
+    final_pos, final_heading, max_pos = pos[-1], result.error[-1, :, 2], pos.max(axis=0)
+    listed = np.arange(n)
+    statistics: dict[str, Any] | None = None
+    if n > SUMMARY_ROBOTS:  # the worst robots by their largest position error (a non-finite one first)
+        key = np.where(np.isnan(max_pos), np.inf, max_pos)
+        listed = np.argsort(-key, kind="stable")[:SUMMARY_ROBOTS]
+        statistics = {
+            "robots": n, "listed": SUMMARY_ROBOTS,
+            "listed_are": f"the {SUMMARY_ROBOTS} robots with the largest max_position_error_m, largest first "
+                          "(position_error_decay_rate_per_s is computed for those only)",
+            "final_position_error_m": _distribution(final_pos),
+            "final_heading_error_rad": _distribution(final_heading),
+            "max_position_error_m": _distribution(max_pos),
+        }
     robots = []
-    for i, name in enumerate(result.names):
+    for i in map(int, listed):
         last = _decay(t, pos[:, i], *windows[-1])
         robots.append({
-            "robot": i + 1, "name": name,
-            "final_position_error_m": float(pos[-1, i]),
-            "final_heading_error_rad": float(result.error[-1, i, 2]),
-            "max_position_error_m": float(pos[:, i].max()),
+            "robot": i + 1, "name": result.names[i],
+            "final_position_error_m": float(final_pos[i]),
+            "final_heading_error_rad": float(final_heading[i]),
+            "max_position_error_m": float(max_pos[i]),
             "position_error_decay_rate_per_s": last.get("decay_rate_per_s"),
         })
     return _finite({
         "scenario": result.scenario.get("name"), "source": source, "overrides": overrides,
         "law": result.law, "n_robots": result.n_robots, "duration_s": float(t[-1]), "n_samples": int(t.size),
-        "formation_index": {"initial": float(index[0]), "peak": i_peak,
-                            "peak_time_s": t_peak, "final": float(index[-1]),
-                            "segments": segments},
+        "formation_index": None if index.full is None else _index_block(t, index.full, windows),
+        # from EDGE_INDEX_FROM robots: the index over the graph's edges (vsform.core.metrics.edge_formation_index_of)
+        **({"formation_index_edges": {**_index_block(t, index.edges, windows), "edges": index.n_edges}}
+           if index.edges is not None else {}),
         "robots": robots,
+        **({"robot_statistics": statistics} if statistics is not None else {}),
         # the scenario's own registered metrics ({key: {value, unit, description}}; {} when it lists none):
         # vsform.views.metrics.user_metrics, which the report and the sweep tables use too
         "metrics": metric_block(result, failures=failures),
@@ -417,11 +463,20 @@ def run_command(
         slug = re.sub(r"[^A-Za-z0-9._-]+", "-", sc.name).strip(".-") or "run"  # a name is not a path
         target = out if out is not None else Path("runs") / slug
         check_target(target, force)
+        clock = time.perf_counter()
         report = check(sc)
+        timings: dict[str, float] = {"check": time.perf_counter() - clock}  # summary.json's timings_s
         _warn_before(report)
+        route = engine_route(sc)  # a large generated formation: the fixed-step engine (sim/run.py's rule)
+        if route is not None:
+            say(route.describe(), "note")
+            if html_report:
+                say(f"--report at {sc.n_robots} robots: the report computes (43) over every pair and draws every "
+                    "robot (it may not finish; docs/large-formations.md)", "warning")
         replacement = Replacement()
         failure: SimulationError | None = None
         result: Result | None = None
+        index: RunIndex | None = None
         metric_failures: list[Any] = []
         with terminate_as_interrupt(), atomic_directory(target, force, RUN_OWNS, replacement, _note) as tmp:
             bar = LazyProgress(f"simulating {sc.name}")
@@ -430,12 +485,14 @@ def run_command(
                 with warnings.catch_warnings():
                     # a diverging state is reported as a SimulationError (time, robot), not as numpy noise
                     warnings.simplefilter("ignore", RuntimeWarning)
-                    result = simulate(sc, progress=bar)
+                    # the engine reports its stages (build, engine, record) into timings
+                    result = simulate(sc, progress=bar, **({"timings": timings} if route is not None else {}))
             except SimulationError as exc:
                 failure = exc
             finally:
                 bar.close()
             wall = time.perf_counter() - t0
+            timings["simulate"] = wall
             (tmp / "scenario.yaml").write_text(_resolved_header(str(scenario), overrides) + sc.to_yaml(),
                                                 encoding="utf-8")
             if failure is not None or result is None:
@@ -444,19 +501,40 @@ def run_command(
                 _write_json(tmp / "summary.json", {**outcome.summary_fields(),
                                                    **failure_summary(sc, report, str(scenario), overrides, wall)})
             else:
-                result.save(tmp / "result.nc")
-                result.write_csv(tmp)
+                def lap(stage: str, since: float) -> float:
+                    timings[stage] = time.perf_counter() - since
+                    return time.perf_counter()
+
+                clock = time.perf_counter()
+                index = run_index_of(result, sc)  # once: summary, index.csv, the index figure, the line below
+                clock = lap("index", clock)
+                result.save(tmp / "result.nc")  # streamed (vsform.result)
+                result.write_csv(tmp, index)
+                clock = lap("write", clock)
                 outcome = assess(result, report)
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)  # figures of a diverged run
                     summary = {**outcome.summary_fields(), **run_summary(result, report, str(scenario), overrides,
-                                                                          wall, metric_failures)}
-                    _write_summary_and_views(tmp, result, report, summary, figures, html_report, formats)
-        if result is not None:
-            fi = formation_index(result)
+                                                                          wall, metric_failures, index=index)}
+                    clock = lap("summary", clock)
+                    if figures:
+                        standard_figures(result, tmp / "figures", formats=formats, index=index)
+                        clock = lap("figures", clock)
+                    summary["timings_s"] = timings
+                    _write_json(tmp / "summary.json", summary)
+                    if html_report:
+                        write_report(result, tmp, report)
+        if result is not None and index is not None:
+            symbol, series = index.shown
+            over = f" (over the graph's {index.n_edges} edges)" if index.edges is not None else ""
+            full = (f"; I (43) peak {float(index.full.max()):.4g} m², final {float(index.full[-1]):.4g} m²"
+                    if index.edges is not None and index.full is not None else "")
             out_console.print(f"{sc.name}: {result.n_robots} robots, {sc.law} law, t = 0..{sc.duration:g} s "
-                              f"in {wall:.2f} s; I peak {float(fi.max()):.4g} m², final {float(fi[-1]):.4g} m²"
-                              f"{_bound_text(outcome)}", highlight=False, soft_wrap=True)
+                              f"in {wall:.2f} s; {symbol}{over} peak {float(series.max()):.4g} m², final "
+                              f"{float(series[-1]):.4g} m²{full}{_bound_text(outcome)}", highlight=False,
+                              soft_wrap=True)
+            if figures and (note := subsample_text(result)) is not None:
+                say(note, "note")
         _report_outcome(outcome, report)
         _kept(replacement, target)
         tail = "" if outcome.exit_code == 0 else f' (outcome "{outcome.outcome}" in summary.json; exit 1)'

@@ -172,13 +172,15 @@ _COMMANDS = {"scenario": "vsform run", "sweep": "vsform sweep", "tuning": "vsfor
 
 
 def file_kind(data: Any) -> FileKind:
-    """What a file's top-level keys say it is: a scenario (``robots``), a tuning file (``base`` with
-    ``gains`` or ``objective``), a sweep file (``base`` otherwise), or ``"unknown"``."""
+    """What a file's top-level keys say it is: a scenario (``robots``, or ``formation``: robots generated
+    instead of listed), a tuning file (``base`` with ``gains`` or ``objective``), a sweep file (``base``
+    otherwise), or ``"unknown"``."""
     if not isinstance(data, dict):
         return "unknown"
-    if "base" in data and "robots" not in data:
+    robots = "robots" in data or "formation" in data
+    if "base" in data and not robots:
         return "tuning" if ("gains" in data or "objective" in data) else "sweep"
-    if "robots" in data:
+    if robots:
         return "scenario"
     return "unknown"
 

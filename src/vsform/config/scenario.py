@@ -192,12 +192,18 @@ MAX_GENERATED_EDGES = 20_000_000
 
 
 class GeneratedFormation(_Model):
-    """N robots generated instead of listed: places on a layout, initial poses the desired poses at t = 0
-    plus a seeded normal offset, optionally a graph over the places. Robot k is named rk; every robot takes
-    ``defaults`` (gains, mass, inertia, velocity). Its places are numbers, stored as one array (no expression
-    per robot): 10^5 robots are checked in seconds (benchmarks/bench_check.py). It runs the continuous closed
-    loop (vsform check, vsform run); sample_period, robot profiles, a plant mass or inertia of its own and
-    safety need the robots listed under robots."""
+    """N robots generated instead of listed: places on a layout, initial poses the desired poses at t = 0 plus a seeded
+    normal offset, optionally a graph over the places. Robot k is named rk; every robot takes ``defaults`` (gains,
+    mass, inertia, velocity). Its places are numbers, stored as one array (no expression per robot): 10^5 robots are
+    checked in seconds (benchmarks/bench_check.py). It runs the continuous closed loop (vsform check, vsform run);
+    sample_period, robot profiles, a plant mass or inertia of its own and safety need the robots listed under
+    robots. Which integrator: a generated formation of 1000 robots or more runs on the compiled fixed-step engine
+    (vsform.engine: classical RK4 with the law at every stage), not on solve_ivp, whose LSODA forms a dense 3N x 3N
+    Jacobian; its step h is integrator.max_step when given, else the largest step of at most 0.01 s that divides
+    output_step and the duration (the perturbation times must be multiples of h too); integrator.method, rtol and
+    atol are then not used, and vsform run says so. Its outputs: summary.json adds formation_index_edges (the index
+    over the graph's edges) and lists the 100 worst robots with the distribution over all; the figures draw a seeded
+    sample of 200 robots over bands of all (docs/large-formations.md, benchmarks/bench_run_large.py)."""
 
     robots: Int = Field(gt=0, le=MAX_GENERATED_ROBOTS, description="number of robots N")
     layout: Literal["circle", "grid", "random"] = Field(
@@ -337,12 +343,15 @@ class Perturbation(_Model):
 
 
 class Integrator(_Model):
-    """Settings of scipy's solve_ivp."""
+    """Settings of scipy's solve_ivp. A generated formation of 1000 robots or more runs on the fixed-step
+    engine instead (RK4; see GeneratedFormation): there max_step is its step and the other keys are not used."""
 
     method: Literal["LSODA", "DOP853", "RK45", "RK23", "Radau", "BDF"] = Field("LSODA", description="solve_ivp method")
     rtol: Real = Field(1e-9, gt=0, lt=1, description="relative tolerance")
     atol: Real = Field(1e-9, gt=0, description="absolute tolerance")
-    max_step: Real | None = Field(None, gt=0, description="largest step [s] (default: unlimited)")
+    max_step: Real | None = Field(None, gt=0, description="largest step [s] (default: unlimited); a generated "
+                                  "formation of >= 1000 robots: the fixed-step engine's RK4 step (default: the "
+                                  "largest step <= 0.01 s dividing output_step and the duration)")
 
 
 class Scenario(_Model):

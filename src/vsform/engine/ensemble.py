@@ -229,7 +229,7 @@ class Ensemble:
 
 ENGINE_SCENARIO_KEYS = frozenset(
     {"name", "description", "seed", "duration", "output_step", "law", "tracking_only", "reference", "defaults",
-     "robots", "graph", "perturbations", "integrator", "metrics"}
+     "robots", "graph", "perturbations", "integrator", "metrics", "formation"}
 )
 """Keys of :class:`~vsform.config.scenario.Scenario` the engine implements (``integrator``: the adaptive solver's
 settings, replaced by the engine's own step; ``seed``: where the graph draws from it; ``metrics``: run metrics

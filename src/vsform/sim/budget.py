@@ -37,6 +37,11 @@ from vsform.errors import ScenarioError
 BYTES_PER_ROBOT_SAMPLE = 1024
 """What a run holds per robot and output sample, its output files included (measured 520-930 B)."""
 
+ENGINE_BYTES_PER_ROBOT_SAMPLE = 512
+"""The same for a run on the fixed-step engine (:func:`vsform.sim.run.engine_step`): its states (24-40 B), the
+result (120-152 B) and what the outputs derive from it (errors, bands), recorded in blocks and written streamed
+(measured about 340 B at 10^5 robots x 11 samples: benchmarks/bench_run_large.py)."""
+
 BASE_BYTES = 64 * 2**20 + 8 * 6 * INDEX_CHUNK
 """Held whatever the size: working arrays of the solver and of the pairwise metrics."""
 
@@ -66,7 +71,8 @@ class Estimate:
     ----------
     robots, samples : N and the output samples n_t
     state : the integrator's state size (N x 3 or N x 5)
-    per_sample_bytes : robots x samples x :data:`BYTES_PER_ROBOT_SAMPLE`
+    per_sample_bytes : robots x samples x :data:`BYTES_PER_ROBOT_SAMPLE` (on the engine
+        :data:`ENGINE_BYTES_PER_ROBOT_SAMPLE`)
     solver_bytes : the dense Jacobian and LU of an implicit solver (0 for the others)
     total_bytes : all of it, with :data:`BASE_BYTES`
     index_pairs : N(N-1)/2, the pairs of index (43)
@@ -95,7 +101,8 @@ def estimate(scenario: Scenario, *, engine: bool = False) -> Estimate:
     ``engine``: the run goes to the fixed-step engine (:func:`vsform.sim.run.engine_step`): no solver
     Jacobian whatever ``integrator.method`` says; instead the desired headings' continuation table that
     recording reads, N float64 per :data:`vsform.core.formation.HEADING_STEP` of the duration, held twice
-    while it grows (:data:`HEADING_TABLE_BYTES`), in ``solver_bytes``."""
+    while it grows (:data:`HEADING_TABLE_BYTES`), in ``solver_bytes``; and
+    :data:`ENGINE_BYTES_PER_ROBOT_SAMPLE` per robot and sample."""
     n = scenario.n_robots
     samples = output_samples(float(scenario.duration), float(scenario.output_step))
     state = n * (5 if scenario.law == "dynamic" else 3)
@@ -103,7 +110,7 @@ def estimate(scenario: Scenario, *, engine: bool = False) -> Estimate:
     solver = 3 * 8 * state * state if implicit else 0
     if engine:
         solver = int(HEADING_TABLE_BYTES * n * (float(scenario.duration) / HEADING_STEP + 200))
-    per_sample = n * samples * BYTES_PER_ROBOT_SAMPLE
+    per_sample = n * samples * (ENGINE_BYTES_PER_ROBOT_SAMPLE if engine else BYTES_PER_ROBOT_SAMPLE)
     return Estimate(n, samples, state, per_sample, solver, per_sample + solver + BASE_BYTES, pair_count(n),
                     (index_seconds(n, samples, True), index_seconds(n, samples, False)))
 
@@ -183,7 +190,8 @@ def check_fits(scenario: Scenario, available: int | None = None, *, engine: bool
     have = available_memory() if available is None else available
     if have is None or est.total_bytes <= have:
         return est
-    parts = [f"{est.robots} robots x {est.samples} output samples x about {BYTES_PER_ROBOT_SAMPLE} bytes "
+    per = ENGINE_BYTES_PER_ROBOT_SAMPLE if engine else BYTES_PER_ROBOT_SAMPLE
+    parts = [f"{est.robots} robots x {est.samples} output samples x about {per} bytes "
              f"({_gib(est.per_sample_bytes)}: the states, the recorded result and its files)"]
     if est.solver_bytes and engine:
         parts.append(f"the desired headings' continuation table, {est.robots} float64 per {HEADING_STEP:g} s of the "

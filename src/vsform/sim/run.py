@@ -144,7 +144,8 @@ def engine_step(scenario: Scenario) -> float | None:
     other key the engine implements (:func:`vsform.engine.unsupported_features`: the continuous loop of
     (16)/(36) on (10)/(29), no sampling, network, safety, baselines or extension of your own). The step is
     ``integrator.max_step`` when given, else the largest step of at most :data:`ENGINE_STEP` that divides
-    ``output_step``; the duration and every perturbation time must be multiples of it.
+    ``output_step`` and the duration (``output_step / k``, k = 1, 2, ...); the duration, the output step
+    and every perturbation time must be multiples of it.
 
     Raises
     ------
@@ -155,19 +156,30 @@ def engine_step(scenario: Scenario) -> float | None:
         return None
     if [f for f in unsupported_features(scenario) if f[0] != "formation"]:
         return None  # keys the engine does not implement: the drivers above take it as before
-    out = float(scenario.output_step)
+    out, duration = float(scenario.output_step), float(scenario.duration)
     given = scenario.integrator.max_step
-    h = float(given) if given is not None else out / math.ceil(out / ENGINE_STEP - 1e-9)
-    for field, value in (("output_step", out), ("duration", float(scenario.duration))):
-        n = round(value / h)
-        if n < 1 or abs(n * h - value) > 1e-9 * max(1.0, value):
-            how = "integrator.max_step" if given is not None else f"the largest step <= {ENGINE_STEP:g} s dividing output_step"
+    if given is None:
+        first = math.ceil(out / ENGINE_STEP - 1e-9)
+        for k in range(first, 1000 * first + 1):  # the largest out / k <= ENGINE_STEP that divides the duration
+            if _multiple(duration, out / k):
+                return out / k
+        h, how = out / first, f"the largest step <= {ENGINE_STEP:g} s dividing output_step"
+    else:
+        h, how = float(given), "integrator.max_step"
+    for field, value in (("output_step", out), ("duration", duration)):
+        if not _multiple(value, h):
             raise ScenarioError(
                 f"{field}: a generated formation of {scenario.n_robots} robots (>= {ENGINE_FROM}) runs on the "
                 f"fixed-step engine with the step h = {h:g} s ({how}); {field} = {value:g} s is not a multiple of "
                 "it: give a duration and an output_step that are multiples of one step (set it as "
                 "integrator.max_step) (docs/large-formations.md)")
     return h
+
+
+def _multiple(value: float, step: float) -> bool:
+    """Whether ``value`` is a whole number (at least 1) of ``step`` (as the engine's own test)."""
+    n = round(value / step)
+    return n >= 1 and abs(n * step - value) <= 1e-9 * max(1.0, value)
 
 
 class _ProgressSink(MemorySink):

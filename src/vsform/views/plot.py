@@ -18,6 +18,8 @@ every robot, and says so in the figure's title and in its file's metadata (PNG `
 from __future__ import annotations
 
 import math
+import textwrap
+import warnings
 import weakref
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -46,6 +48,7 @@ from vsform.views.frames import structure_outline
 from vsform.views.safety import draw_geometry, safety_figure
 from vsform.views.style import (
     FIGURE_FORMATS,
+    FIGURE_ROBOTS,
     GRID_LW,
     LABELS,
     RC,
@@ -65,6 +68,9 @@ DPI = 200
 
 MANY = 12
 """With more robots than this, robots are not named one by one in legends."""
+
+OUTLINE_POINTS = 2000
+"""Most vertices of the structure's outline drawn (the convex hull of a ring is every robot: thinned evenly)."""
 
 _AXES_WIDTH = 6.2  # inches of a full-width panel (figures are about 7 inches wide)
 _LEGEND_HEIGHT = 0.5  # inches kept below the panels for the legend
@@ -258,6 +264,8 @@ def draw_paths(
         k = int(np.argmin(np.abs(t - ts)))
         every = result if whole is None else whole
         ring = structure_outline(every.desired[k, :, :2]) if every.n_robots >= 3 else list(range(every.n_robots))
+        if len(ring) > OUTLINE_POINTS:  # a hull of 10^5 robots (a ring): every few of its vertices, in order
+            ring = [ring[j] for j in np.linspace(0, len(ring) - 1, OUTLINE_POINTS).astype(int)]
         ring = [*ring, ring[0]] if len(ring) > 2 else ring
         d = every.desired[k, ring, :2]
         p = every.pose[k, ring, :2]
@@ -494,6 +502,14 @@ def draw_bands(ax: Any, t: np.ndarray, values: np.ndarray) -> list[Any]:
             Line2D([], [], color="0.25", lw=0.8, ls="--", label="median")]
 
 
+def _input_columns(result: Result) -> list[np.ndarray]:
+    """(n_t, N) v, omega and, for the dynamic law, F, tau: the rows of :func:`inputs_figure`."""
+    columns = [result.velocity[..., 0], result.velocity[..., 1]]
+    if result.force is not None:
+        columns += [result.force[..., 0], result.force[..., 1]]
+    return columns
+
+
 @_styled
 def inputs_figure(result: Result, *, title: str = "", bands: Result | None = None) -> Figure:
     """Inputs over time: (v, omega) of the kinematic law (16); for the dynamic law, the velocities
@@ -502,19 +518,14 @@ def inputs_figure(result: Result, *, title: str = "", bands: Result | None = Non
     rows = 4 if result.force is not None else 2
     fig, axes = plt.subplots(rows, 1, figsize=(7.0, 1.55 * rows + 0.7), sharex=True, layout="constrained")
     labels = [LABELS["v"], LABELS["omega"], LABELS["F"], LABELS["tau"]]
-    columns = [result.velocity[..., 0], result.velocity[..., 1]]
-    if result.force is not None:
-        columns += [result.force[..., 0], result.force[..., 1]]
+    columns = own = _input_columns(result)
     key: list[Any] = []
     if bands is not None:
-        every = [bands.velocity[..., 0], bands.velocity[..., 1]]
-        if bands.force is not None:
-            every += [bands.force[..., 0], bands.force[..., 1]]
-        for ax, col in zip(axes, every, strict=True):
+        columns = _input_columns(bands)  # the axis' scale: of every robot
+        for ax, col in zip(axes, columns, strict=True):
             key = draw_bands(ax, bands.t, col)
-        columns = every  # the axis' scale: of every robot
     for i in range(result.n_robots):
-        for ax, col in zip(axes, _columns(result), strict=True):
+        for ax, col in zip(axes, own, strict=True):
             ax.plot(result.t, col[:, i], color=robot_color(i), lw=0.8)
     times = [tj for tj, _ in _jumps(result)]
     for ax, lbl, col in zip(axes, labels, columns, strict=False):
@@ -548,6 +559,25 @@ def _check_formats(formats: Sequence[str]) -> list[str]:
 
 
 _METADATA: dict[str, dict[str, Any]] = {"png": {}, "pdf": {"CreationDate": None}, "svg": {"Date": None}}
+NOTE_WIDTH = 84
+"""Characters per line of a note under a figure's title (wider ones are broken at spaces)."""
+_NOTE_KEY = {"png": "Description", "pdf": "Subject", "svg": "Description"}
+_NOTES: weakref.WeakKeyDictionary[Figure, str] = weakref.WeakKeyDictionary()
+"""The note of a figure (:func:`add_note`), written into its files' metadata by :func:`save_figure`."""
+
+
+def add_note(fig: Figure, note: str) -> None:
+    """Say ``note`` in a figure: a line under its title (its title's second line) and its files' metadata
+    (PNG ``Description``, PDF ``Subject``, SVG ``Description``)."""
+    _NOTES[fig] = note
+    title = fig.get_suptitle()
+    text = textwrap.fill(note, NOTE_WIDTH)
+    fig.suptitle(f"{title}\n{text}" if title else text)
+
+
+def figure_note(fig: Figure) -> str | None:
+    """The note :func:`add_note` gave a figure, if any."""
+    return _NOTES.get(fig)
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = DPI, *, formats: Sequence[str] = ()) -> Path:
@@ -562,8 +592,10 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = DPI, *, formats: Seque
         with _style():
             for fmt in [fmt0, *(f for f in _check_formats(formats) if f != fmt0)]:
                 target = path if fmt == fmt0 else path.with_suffix(f".{fmt}")
+                note = _NOTES.get(fig)
+                metadata = _METADATA[fmt] if note is None else {**_METADATA[fmt], _NOTE_KEY[fmt]: note}
                 with atomic_path(target) as tmp:
-                    fig.savefig(tmp, dpi=dpi, format=fmt, metadata=_METADATA[fmt])
+                    fig.savefig(tmp, dpi=dpi, format=fmt, metadata=metadata)
     finally:
         plt.close(fig)
     return path
@@ -596,13 +628,17 @@ def standard_figures(
     *,
     zoom: tuple[float, float] | Literal["auto"] | None = "auto",
     formats: Sequence[str] = ("png",),
+    index: RunIndex | None = None,
 ) -> list[Path]:
     """The figures of one run written into ``directory``: ``paths``, ``index``, ``errors`` and ``inputs``,
     each in every one of ``formats`` (PNG, PDF, SVG; see :func:`vsform.views.style.figure_formats`).
 
     ``zoom``: the time window of the paths' panel (b); ``"auto"`` (default) takes :func:`auto_zoom` (around
     the first perturbation; no panel (b) without one), None draws the whole paths only. The virtual
-    structure is drawn at the start, at the end and around the first perturbation.
+    structure is drawn at the start, at the end and around the first perturbation. ``index``: the run's
+    indices, computed once (:func:`vsform.result.run_index`); None computes them (:func:`run_index_of`).
+    With more than :data:`vsform.views.style.FIGURE_ROBOTS` robots the paths, errors and inputs show a
+    seeded sample of them over bands of all (:func:`sample_of`), with a note (:func:`add_note`).
 
     Returns the files written (figure by figure, format by format).
     """
@@ -619,12 +655,33 @@ def standard_figures(
         shapes.append(float(result.t[-1]))
     law = "kinematic law (16)" if result.force is None else "dynamic law (36)"
     what = r"inputs $v$, $\omega$" if result.force is None else r"velocities $v$, $\omega$ and inputs $F$, $\tau$"
+    index = run_index_of(result) if index is None else index
+    series: dict[str, np.ndarray] = {}
+    if index.full is not None:
+        series[name if index.edges is None else f"{name}: $I$, Eq. (43)"] = index.full
+    if index.edges is not None:
+        series[f"{name}: $I_E$ over the graph's {index.n_edges} edges"] = index.edges
+    if index.edges is None:
+        index_title, ylabel = f"{name}: formation index $I(t)$, Eq. (43)", LABELS["I"]
+    else:
+        index_title = f"{name}: formation index over the graph's edges $I_E(t)$ (all {result.n_robots} robots)"
+        ylabel = LABELS["I_both"] if index.full is not None else LABELS["I_E"]
+    sample = sample_of(result)
+    shown, whole = (result, None) if sample is None else (sample, result)
     figures = [
-        ("paths", paths_figure(result, zoom=window, title=f"{name}: robot paths, {law}", shapes_at=shapes)),
-        ("index", index_figure({name: result}, title=f"{name}: formation index $I(t)$, Eq. (43)", log=True)),
-        ("errors", errors_figure(result, title=f"{name}: tracking errors, Eq. (14)")),
-        ("inputs", inputs_figure(result, title=f"{name}: {what}, {law}")),
+        ("paths", paths_figure(shown, zoom=window, title=f"{name}: robot paths, {law}", shapes_at=shapes,
+                               whole=whole)),
+        ("index", index_figure({k: result for k in series}, title=index_title, log=True, index=series,
+                               ylabel=ylabel)),
+        ("errors", errors_figure(shown, title=f"{name}: tracking errors, Eq. (14)", bands=whole)),
+        ("inputs", inputs_figure(shown, title=f"{name}: {what}, {law}", bands=whole)),
     ]
+    if sample is not None:
+        note = sample_note(sample.n_robots, result.n_robots)
+        for stem, fig in figures:
+            if stem != "index":
+                add_note(fig, note if stem != "paths" else sample_note(sample.n_robots, result.n_robots, bands=False)
+                         + f"; the structure's outline and the limits: all {result.n_robots}")
     guarded = bool(result.scenario) and any(result.scenario.get(k) for k in ("safety", "obstacles", "arena"))
     if guarded:  # the obstacles, the arena and the safety discs on the paths (vsform.sim.safety)
         for ax in figures[0][1].axes[:1]:
@@ -635,3 +692,55 @@ def standard_figures(
     if guarded:  # distances over the run against the safety distance, and where the filter acted
         out.append(safety_figure(result, directory / "safety.png"))
     return out
+
+
+def subsample_text(result: Result) -> str | None:
+    """The console's one-line note of a run whose figures show a sample of its robots; None otherwise."""
+    idx = robot_sample(result.n_robots)
+    if idx is None:
+        return None
+    return (f"figures: {sample_note(idx.size, result.n_robots)} (more than {FIGURE_ROBOTS} robots: "
+            "docs/large-formations.md)")
+
+
+def sample_of(result: Result) -> Result | None:
+    """The robots the figures of a large run draw (:func:`vsform.views.style.robot_sample`, the perturbed
+    robots among them) as a :class:`~vsform.result.Result` of its own -- its perturbations renumbered to
+    the sample's robots (those of robots left out dropped) -- or None when every robot is drawn."""
+    names = list(result.names)
+    perturbed = [r for _, r in _jumps(result) if r is not None]
+    idx = robot_sample(result.n_robots, keep=perturbed)
+    if idx is None:
+        return None
+    where = {int(i): k for k, i in enumerate(idx)}
+    kept = []
+    for p in (result.scenario or {}).get("perturbations", []) or []:
+        robot = p.get("robot")
+        i = robot - 1 if isinstance(robot, int) and not isinstance(robot, bool) else (
+            names.index(robot) if isinstance(robot, str) and robot in names else None)
+        if i is not None and i in where:
+            kept.append({**p, "robot": where[i] + 1})
+    scenario = {**(result.scenario or {}), "perturbations": kept}
+
+    def pick(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else a[:, idx]
+
+    return Result(t=result.t, pose=pick(result.pose), velocity=pick(result.velocity),  # type: ignore[arg-type]
+                  desired=pick(result.desired), desired_velocity=pick(result.desired_velocity),  # type: ignore[arg-type]
+                  error=pick(result.error), place=pick(result.place), force=pick(result.force),  # type: ignore[arg-type]
+                  velocity_error=pick(result.velocity_error), names=tuple(names[i] for i in idx), law=result.law,
+                  scenario=scenario, info=result.info)
+
+
+def run_index_of(result: Result, scenario: Scenario | None = None) -> RunIndex:
+    """The formation indices of a run (:func:`vsform.result.run_index`), the graph's edges read off
+    ``scenario`` (default: the run's own resolved scenario) from :data:`vsform.core.metrics.EDGE_INDEX_FROM`
+    robots on; (43) alone if the scenario cannot be read."""
+    edges = None
+    if result.n_robots >= EDGE_INDEX_FROM:
+        try:
+            sc = scenario if scenario is not None else scenario_from_dict(result.scenario, "the run's scenario")
+            edges = graph_edge_arrays(sc)[0]
+        except ScenarioError:
+            edges = None
+    return run_index(result, edges)

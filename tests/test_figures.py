@@ -339,3 +339,14 @@ def test_animate_reports_progress(tmp_path: Path, named: Result, fmt: str) -> No
 
         assert imageio_ffmpeg.count_frames_and_secs(str(path))[0] == 7
     assert sorted(p.name for p in tmp_path.iterdir()) == [f"a.{fmt}"]
+
+
+def test_what_is_not_a_robot_never_takes_a_robots_colour():
+    """views/style.py: obstacles, safety limits, the filter's activity, structure, links, index and cursor
+    have colours no robot has (a figure's colour means one thing)."""
+    from vsform.views import style
+
+    others = [style.OBSTACLE_COLOR, style.SAFETY_COLOR, style.ACTIVE_COLOR, style.STRUCTURE_COLOR,
+              style.LINK_COLOR, style.INDEX_COLOR, style.CURSOR_COLOR]
+    robots = {c.lower() for c in style.ROBOT_COLORS}
+    assert not robots & {c.lower() for c in others}

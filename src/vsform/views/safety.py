@@ -19,13 +19,13 @@ from vsform.config.scenario import Scenario
 from vsform.core.safety import Circle, all_pairs, safety_distances
 from vsform.result import Result
 from vsform.sim.safety import geometry
+from vsform.views.style import ACTIVE_COLOR, OBSTACLE_COLOR, SAFETY_COLOR
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-OBSTACLE_COLOUR = "#7f7f7f"
-DISC_COLOUR = "#d62728"
-ACTIVE_COLOUR = "#ff7f0e"
+# the colours of what is not a robot come from views/style.py (no robot's colour means anything else)
+OBSTACLE_COLOUR, DISC_COLOUR, ACTIVE_COLOUR = OBSTACLE_COLOR, SAFETY_COLOR, ACTIVE_COLOR
 
 
 def draw_geometry(ax: Axes, scenario: dict[str, Any]) -> None:

@@ -46,6 +46,12 @@ INDEX_COLOR = "#222222"
 CURSOR_COLOR = "#e4572e"
 """The current time (report cursors, the animation's marker on I(t))."""
 GRID_LW = 0.3
+OBSTACLE_COLOR = "#a6a6a6"
+"""Obstacles (filled, translucent): a light grey, lighter than the structure's and the links'."""
+SAFETY_COLOR = "#000000"
+"""The safety filter's limits: the robots' safety discs, the closest pair's marks, the safety distance."""
+ACTIVE_COLOR = "#f0e442"
+"""When and where the safety filter acted (Okabe & Ito's yellow): no robot has it."""
 
 LABELS = {
     "x": "$x$ [m]",

@@ -39,6 +39,7 @@ from vsform.sim.run import simulate
 from vsform.studies.cases import section5
 from vsform.studies.findings import decay_finding, larger_finding, peak_window
 from vsform.views import plot
+from vsform.views.style import GRID_LW, LABELS, series_style
 
 PLANTS = ("ideal", "sampled", "mujoco")
 GRAPHS = ("uncoupled", "coupled")
@@ -297,34 +298,29 @@ def write_figures(results: dict[str, Result], out: Path) -> list[Path]:
 
     plants = [p for p in PLANTS if f"{p}-coupled" in results]
     t_p, _ = first_perturbation(results[f"{plants[0]}-coupled"])
-    fig, axes = plt.subplots(len(plants), 2, figsize=(12, 4.2 * len(plants)), squeeze=False)
-    for row, p in enumerate(plants):
-        for col, g in enumerate(GRAPHS):
-            ax = axes[row, col]
-            plot.draw_paths(results[f"{p}-{g}"], ax, shapes_at=(0.0, t_p - 0.1, t_p, t_p + 10.0),
-                            legend=row == 0 and col == 0)
-            ax.set_title(f"{p}, {g}")
-    fig.suptitle("Figure 12 analogue: paths of the experiment, ideal vs realistic loop")
-    fig.tight_layout()
+    fig = plot.paths_grid_figure({p: {g: results[f"{p}-{g}"] for g in GRAPHS} for p in plants},
+                                 shapes_at=(0.0, t_p - 0.1, t_p, t_p + 10.0),
+                                 title="Figure 12 analogue: paths of the experiment, ideal vs realistic loop")
     paths = [plot.save_figure(fig, out / "fig12-epuck-paths.png")]
-    fig, axes = plt.subplots(2, len(plants), figsize=(4.6 * len(plants), 6.6), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(2, len(plants), figsize=(4.6 * len(plants), 6.6), squeeze=False, sharex=True,
+                             layout="constrained")
     for col, p in enumerate(plants):
         for row, scale in enumerate(("linear", "log")):
             ax = axes[row, col]
             for k, g in enumerate(GRAPHS):
                 r = results[f"{p}-{g}"]
-                ax.plot(r.t, formation_index(r), lw=1.0, color=f"C{k}", label=g)
+                color, ls = series_style(k)  # compared runs: the series' styles, never a robot's colour
+                ax.plot(r.t, formation_index(r), lw=1.0, color=color, ls=ls, label=g)
             ax.set_yscale(scale)
-            ax.grid(True, lw=0.3)
+            ax.grid(True, lw=GRID_LW)
             if row == 0:
                 ax.set_title(p)
             else:
-                ax.set_xlabel("t [s]")
+                ax.set_xlabel(LABELS["t"])
             if col == 0:
-                ax.set_ylabel("I [m²]" + (" (log)" if scale == "log" else ""))
-                ax.legend(fontsize=8)
+                ax.set_ylabel(LABELS["I"] + (" (log scale)" if scale == "log" else ""))
+                ax.legend(fontsize=8, frameon=False)
     fig.suptitle("Figure 13 analogue: formation index (43), uncoupled vs coupled")
-    fig.tight_layout()
     paths.append(plot.save_figure(fig, out / "fig13-epuck-index.png"))
     return paths
 

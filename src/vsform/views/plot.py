@@ -403,6 +403,33 @@ def paths_comparison_figure(
     return fig
 
 
+@_styled
+def paths_grid_figure(
+    rows: Mapping[str, Mapping[str, Result]], *, title: str = "", shapes_at: Sequence[float] = ()
+) -> Figure:
+    """Whole paths of runs on a grid -- a row per key of ``rows`` (e.g. a plant), a panel per run of that
+    row (e.g. the graph) -- all to one scale and limits, titled "row, column", the legend below the panels
+    (the experiment's Figure 12 for each plant)."""
+    grid = [[(f"{rk}, {ck}", r) for ck, r in row.items()] for rk, row in rows.items()]
+    flat = [r for row in grid for _, r in row]
+    exts = np.array([path_extent(r) for r in flat])
+    common = (exts[:, 0].min(), exts[:, 1].max(), exts[:, 2].min(), exts[:, 3].max())
+    n_rows, n_cols = len(grid), max(len(row) for row in grid)
+    panel_w = 5.6
+    panel_h = panel_w / max(_ratio(common), 0.3)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(panel_w * n_cols, panel_h * n_rows + 1.2), squeeze=False,
+                             layout="constrained")
+    groups = []
+    for i, row in enumerate(grid):
+        for j, (label, r) in enumerate(row):
+            groups.append(draw_paths(r, axes[i, j], shapes_at=shapes_at, legend=False, extent=common))
+            axes[i, j].set_title(label, loc="left")
+    _figure_legend(fig, _split(flat[0], _merge_handles(*groups)))
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
 # ----------------------------------------------------------------------------------------- time series
 
 

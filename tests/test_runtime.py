@@ -566,3 +566,20 @@ def test_signals_while_the_processes_start_are_held_then_delivered() -> None:
     finally:
         for s, h in before.items():
             signal.signal(s, h)
+
+
+def test_an_agent_whose_commands_never_arrive_fails_the_launch(tmp_path):
+    """An agent that took part but from which not one command reached the world (it dropped every pose,
+    say) left its robot to the watchdog: the launch is not 'complete' for that (runtime/launch._failures)."""
+    from vsform.runtime.launch import LaunchOutcome, _failures
+
+    sc = experiment()
+    outcome = LaunchOutcome(tmp_path, "run-1", True, False, sc.duration, {"recorder": 0, "world": 0}, "", 1.0)
+    counts = {"members_at_end": [1, 2, 3], "commands_per_robot": [40, 0, 40]}
+    done = m.DoneMsg(run="run-1", complete=True, t_end=sc.duration, samples=41, counts=counts)
+    reasons = _failures(sc, LaunchOptions(), tmp_path, outcome, done, {}, set())
+    assert reasons == [(m.agent_role(2), "robot 2's agent took part but no command of it reached the world (its "
+                        "log says why, e.g. poses it dropped as malformed): the robot was held by the watchdog")]
+    ok = m.DoneMsg(run="run-1", complete=True, t_end=sc.duration, samples=41,
+                   counts={**counts, "commands_per_robot": [40, 3, 40]})
+    assert _failures(sc, LaunchOptions(), tmp_path, outcome, ok, {}, set()) == []

@@ -661,6 +661,13 @@ def _failures(sc: Scenario, options: LaunchOptions, out: Path, outcome: LaunchOu
             reasons.append((role, f"robot {r}'s {where}agent never took part"
                             + (f" ({_exit_text(rc)})" if role in codes and role not in ended
                                else f" (not up within the start-up timeout, {options.startup_timeout:g} s)")))
+    per_robot = done.counts.get("commands_per_robot")
+    if isinstance(per_robot, list) and done.samples > 1:
+        for r in sorted(members - killed):  # took part, yet not one command of it reached its robot
+            if 0 < r <= len(per_robot) and per_robot[r - 1] == 0 and r not in options.faults.join:
+                reasons.append((m.agent_role(r), f"robot {r}'s agent took part but no command of it reached the "
+                                "world (its log says why, e.g. poses it dropped as malformed): the robot was held "
+                                "by the watchdog"))
     if not reasons and not done.complete:
         reasons.append((m.WORLD, f"the world stopped the run at t = {done.t_end:g} s: "
                         f"{done.counts.get('stop_reason') or 'no reason given'}"))

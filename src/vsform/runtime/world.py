@@ -97,6 +97,7 @@ class World:
         self.t_wall0: float | None = None
         self.last_k = np.full(n, -1, dtype=np.int64)
         self.last_cmd_t = np.zeros(n)  # the watchdog counts from the start of the run
+        self.commands_from = np.zeros(n, dtype=np.int64)  # commands received from each robot's agent
         self.stopped_robots = np.zeros(n, dtype=bool)
         self.ever_member: set[int] = set()
         self.members: set[int] = set()
@@ -191,6 +192,7 @@ class World:
             self._malformed(item.key, f"robot {cmd.robot} has a profile: its command must give wheel values")
             return
         self.counts["commands_received"] += 1
+        self.commands_from[i] += 1
         if self.realtime:
             self.rt_cmds.append(cmd)
         else:
@@ -409,6 +411,7 @@ class World:
         wall = time.monotonic() - self.t_wall0 if self.t_wall0 is not None else 0.0
         counts.update(clock=self.cfg.clock, command_timeout=self.command_timeout, wall_s=wall,
                       members_at_end=sorted(self.members), stop_reason=self.stop_reason, malformed_notes=self.notes,
+                      commands_per_robot=[int(c) for c in self.commands_from],
                       security=security_summary(self.bus))
         if self.lateness:
             lat = np.asarray(self.lateness)

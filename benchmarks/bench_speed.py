@@ -3,8 +3,12 @@
     python benchmarks/bench_speed.py            # one table
     python benchmarks/bench_speed.py --json     # one JSON object (keys of issue 6; issue 15 adds
                                                 # threads_robot_steps_per_s {threads: {N: rate}},
-                                                # ensemble_threads_robot_steps_per_s {threads: rate})
+                                                # ensemble_threads_robot_steps_per_s {threads: rate},
+                                                # ensemble_layout_robot_steps_per_s and
+                                                # ensemble_layout_cpu_ns_per_robot_step
+                                                # {members|robots: {stage|hold: value}})
     python benchmarks/bench_speed.py --quick    # shorter measurements, no 1e-12 reference solutions
+    python benchmarks/bench_speed.py --json-out FILE   # the table, and the same run's JSON object in FILE
 
 Workload: the kinematic formation law (16) with coupling (the matrices (18)-(20) on the graph), the
 model (10), classical RK4 with the law evaluated at every stage (and, one column, held over the step),
@@ -15,6 +19,9 @@ float64. Columns:
   only its step loop is timed (its one-off set-up is not, as the engines' compilation is not);
 * numpy -- the engine's numpy path (:mod:`vsform.engine.numpy_path`);
 * compiled -- the engine's numba path (:mod:`vsform.engine.kernels`), one thread, compilation excluded;
+  ensembles of small formations run with the inner loop across members by default
+  (:mod:`vsform.engine.member_blocks`); two more rows measure both layouts against each other in
+  alternating rounds (``EngineOptions(inner_loop="members" | "robots")``);
 * threads -- the compiled engine on 1..all of numba's threads (``EngineOptions(threads=...)``) at
   N = 10^4, 10^5, 10^6 (ring) and for the ensemble, alternating rounds, wall time and CPU time;
 * peak memory -- the rise of the process's peak resident memory (VmHWM, reset once the compiled code
@@ -168,9 +175,10 @@ def textbook_rk4(ens: Ensemble, n_steps: int) -> Callable[[], list[list[float]]]
 
 
 def engine_rate(ens: Ensemble, n_steps: int, backend: str, mode: str = "stage", repeat: int = 3,
-                threads: int = 1) -> float:
+                threads: int = 1, inner_loop: str = "auto") -> float:
     e = with_duration(ens, n_steps)
-    opt = EngineOptions(step=STEP, backend=backend, law_evaluation=mode, threads=threads)  # type: ignore[arg-type]
+    opt = EngineOptions(step=STEP, backend=backend, law_evaluation=mode, threads=threads,  # type: ignore[arg-type]
+                        inner_loop=inner_loop)  # type: ignore[arg-type]
     run_ensemble(with_duration(ens, 1), opt)  # compile / warm up
     return best_rate(lambda: run_ensemble(e, opt), n_steps * e.n_robots * e.n_members, repeat)
 
@@ -215,6 +223,32 @@ def thread_scaling(quick: bool) -> tuple[dict, dict, dict]:
     return per_n, ens, {str(t): d for t, d in cpu_ns.items()}
 
 
+def ensemble_layouts(ens: Ensemble, n_steps: int, rounds: int = 3) -> dict:
+    """The ensemble in both inner-loop layouts of the compiled engine, one thread, law per stage and held:
+    ``inner_loop="members"`` (blocks of members, :mod:`vsform.engine.member_blocks`) against ``"robots"``
+    (one member at a time, :mod:`vsform.engine.kernels`), in alternating rounds (A B, B A, A B ...), the best
+    of each; wall-time rates and process CPU ns per robot-step. {layout: {mode: rate}}, {layout: {mode: ns}}."""
+    e = with_duration(ens, n_steps)
+    rs = n_steps * e.n_robots * e.n_members
+    best: dict = {}
+    layouts = ("members", "robots")
+    for mode in ("stage", "hold"):
+        for lay in layouts:
+            run_ensemble(with_duration(ens, 1), EngineOptions(step=STEP, threads=1, law_evaluation=mode,  # type: ignore[arg-type]
+                                                              inner_loop=lay))  # type: ignore[arg-type]
+        for r in range(rounds):
+            for lay in (layouts if r % 2 == 0 else layouts[::-1]):
+                opt = EngineOptions(step=STEP, threads=1, law_evaluation=mode, inner_loop=lay)  # type: ignore[arg-type]
+                c0, w0 = time.process_time(), time.perf_counter()
+                run_ensemble(e, opt)
+                w, c = time.perf_counter() - w0, time.process_time() - c0
+                old = best.get((lay, mode), (math.inf, math.inf))
+                best[(lay, mode)] = (min(old[0], w), min(old[1], c))
+    rates = {lay: {m: rs / best[(lay, m)][0] for m in ("stage", "hold")} for lay in layouts}
+    cpu_ns = {lay: {m: best[(lay, m)][1] / rs * 1e9 for m in ("stage", "hold")} for lay in layouts}
+    return {"rates": rates, "cpu_ns": cpu_ns}
+
+
 def ensemble_of_triangles(b: int, seed: int = 7) -> Ensemble:
     """B copies of the paper's triangle with seeded gains (x0.5..2) and initial poses (+-2 m, +-0.5 rad)."""
     one = formation(3)
@@ -226,6 +260,54 @@ def ensemble_of_triangles(b: int, seed: int = 7) -> Ensemble:
     return replace(one, form_of=np.zeros(b, dtype=np.int64), coupling=one.coupling * gains,
                    dynamic_gains=np.repeat(one.dynamic_gains, b, axis=0), mass=np.repeat(one.mass, b, axis=0),
                    inertia=np.repeat(one.inertia, b, axis=0), initial_state=z0, systems=None)
+
+
+def bytes_per_robot_step(entries_per_row: float = 3.0, k_state: int = 3) -> float:
+    """Memory traffic of the compiled engine, law per stage, per robot-step [bytes]: what its two passes per
+    RK4 stage read and write per robot (float64 unless noted), counted once per pass (a neighbour's errors
+    are read from cache after its own robot's), a model for the big-formation path:
+
+    * law pass: indptr (8), indices (4 per entry), C^x, C^y, C^theta (24 per entry), the errors (8 K_e = 24),
+      v_d and omega_d (16), sin/cos theta (16), the state at the step's start (8 K), the stage's state and
+      the RK4 sum (8 K each, read at 3 stages of 4), both written (16 K);
+    * errors pass: the stage's state (8 K), the place (16), phi at the step's start (8), the cached desired
+      motion x_d, y_d, phi (24, written or read), the errors (24), sin/cos (16) and phi (8) written, v_d and
+      omega_d (16) written at the 2 of 4 stages that compute the desired motion.
+    """
+    d, k = entries_per_row, k_state
+    law = 8 + 4 * d + 24 * d + 24 + 16 + 16 + 8 * k + 0.75 * 16 * k + 16 * k
+    errors = 8 * k + 16 + 8 + 24 + 24 + 16 + 8 + 0.5 * 16
+    return 4 * (law + errors)
+
+
+def copy_bandwidth(n_bytes: int = 2**28) -> float:
+    """This machine's memory bandwidth, one thread [bytes/s]: the best of three copies of an array far beyond
+    the caches (read + write counted)."""
+    a = np.ones(n_bytes // 8)
+    b = np.empty_like(a)
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        np.copyto(b, a)
+        best = min(best, time.perf_counter() - t0)
+    return 2 * a.nbytes / best
+
+
+#: Assumed memory bandwidths of the model of more cores (stated, not measured here): a 16-core workstation
+#: (4-8 DDR5 channels) and a 64-core server (8-12 channels) [bytes/s].
+MODEL_BANDWIDTH = {16: 100e9, 64: 300e9}
+
+
+def core_model(one_core: float, ensemble_one_core: float, bytes_step: float) -> dict:
+    """The model of 16 and 64 cores (a model, not a measurement): the compiled engine scales with cores
+    while each core's part fits its caches (compute-bound: cores x the one-core rate) and is bound by
+    memory bandwidth / bytes per robot-step beyond them; the ensemble of small formations (blocks of
+    members, each in a core's cache) is compute-bound: cores x its one-core rate."""
+    out = {}
+    for cores, bw in MODEL_BANDWIDTH.items():
+        out[str(cores)] = {"compute_bound": cores * one_core, "bandwidth_bytes_per_s": bw,
+                           "memory_bound": bw / bytes_step, "ensemble_compute_bound": cores * ensemble_one_core}
+    return out
 
 
 def memory_worker(n: int) -> None:
@@ -296,6 +378,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ap.add_argument("--quick", action="store_true", help="shorter measurements")
+    ap.add_argument("--json-out", help="also write the JSON object to this file (with the table: one run, both)")
     ap.add_argument("--memory-worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--paper-worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -304,6 +387,7 @@ def main() -> None:
     if args.paper_worker:
         return paper_worker()
     q = 0.25 if args.quick else 1.0
+    load_start = os.getloadavg()[0]
     steps = {  # (textbook, numpy, compiled) steps per measurement
         3: (int(4000 * q), int(600 * q), int(200_000 * q)),
         100: (int(120 * q), int(400 * q), int(20_000 * q)),
@@ -343,15 +427,35 @@ def main() -> None:
     ens_c = engine_rate(ens_b, n_b, compiled_backend) if compiled_backend else float("nan")
     ens_h = engine_rate(ens_b, n_b, compiled_backend, "hold") if compiled_backend else float("nan")
     result["ensemble_robot_steps_per_s"] = ens_c if compiled_backend else ens_np
-    rows.append((f"{b} x 3", "ensemble", None, ens_np, ens_c, ens_h, None))
+    rows.append((f"{b} x 3", "ensemble (default: blocks of members)", None, ens_np, ens_c, ens_h, None))
+    if compiled_backend:
+        lay = ensemble_layouts(ens_b, n_b)
+        result["ensemble_layout_robot_steps_per_s"] = lay["rates"]
+        result["ensemble_layout_cpu_ns_per_robot_step"] = lay["cpu_ns"]
+        for name, label in (("members", "ensemble, inner loop across members"),
+                            ("robots", "ensemble, one member at a time (inner_loop='robots')")):
+            rows.append((f"{b} x 3", label, None, None, lay["rates"][name]["stage"], lay["rates"][name]["hold"], None))
     if compiled_backend:
         thr, thr_ens, thr_cpu = thread_scaling(args.quick)
         result["threads_robot_steps_per_s"] = thr
         result["ensemble_threads_robot_steps_per_s"] = thr_ens
         result["threads_cpu_ns_per_robot_step"] = thr_cpu
-    result["load_average"] = os.getloadavg()[0]
+    result["rows"] = [{"n": n, "graph": g, "textbook": t, "numpy": npy, "compiled": c, "compiled_hold": hd,
+                       "peak_memory_bytes": m} for n, g, t, npy, c, hd, m in rows]
+    bw = copy_bandwidth()
+    bytes_step = bytes_per_robot_step()
+    result["memory_copy_bandwidth_bytes_per_s"] = bw
+    result["model_bytes_per_robot_step"] = bytes_step
+    if compiled_backend:
+        result["core_model_robot_steps_per_s"] = core_model(result["compiled_robot_steps_per_s"]["10000"],
+                                                            result["ensemble_robot_steps_per_s"], bytes_step)
     pc = paper_cases(args.quick)
+    result["load_average_start"] = load_start
+    result["load_average"] = os.getloadavg()[0]
     result["paper_cases_seconds"] = pc["cold"]
+    if args.json_out:
+        with open(args.json_out, "w") as f:
+            json.dump(result, f, indent=1)
     if args.json:
         print(json.dumps(result))
         return
@@ -372,6 +476,9 @@ def main() -> None:
         print(" | ".join([n, g, fmt(t), fmt(npy), fmt(c), fmt(h), fmt(r_np), fmt(r_c),
                           "-" if m is None else f"{m / 2**20:.1f} MiB"]))
     if compiled_backend:
+        cns = result["ensemble_layout_cpu_ns_per_robot_step"]
+        print("\nensemble of 10^4 triangles, one thread, CPU ns per robot-step (alternating rounds): "
+              + "; ".join(f"{k}: {v['stage']:.1f} per stage, {v['hold']:.1f} held" for k, v in cns.items()))
         print("\ncompiled engine on threads (law per stage, ring; ensemble: 10^4 x 3), robot-steps/s, "
               "efficiency = rate / (threads x rate on 1), CPU ns per robot-step (all threads)")
         keys = [*thr["1"], "ensemble"]
@@ -386,7 +493,15 @@ def main() -> None:
     print(f"\npaper's four Section-4 cases, simulate() (LSODA rtol=atol=1e-9, compiled closed loop): "
           f"{pc['cold']:.2f} s cold (fresh process), {pc['warm']:.2f} s warm; largest position deviation "
           f"from DOP853 rtol=atol=1e-12: {dev12}, from DOP853 rtol=atol=1e-10: {pc['deviation_1e10']:.2g} m")
-    print(f"load average while measuring: {os.getloadavg()[0]:.2f} (on {os.cpu_count()} cores)")
+    print(f"memory bandwidth (one thread, copy): {bw / 1e9:.1f} GB/s; model traffic {bytes_step:.0f} bytes per "
+          f"robot-step (ring, law per stage): <= {bw / bytes_step:.3g} robot-steps/s per thread from memory")
+    if compiled_backend:
+        for cores, m in result["core_model_robot_steps_per_s"].items():
+            print(f"model of {cores} cores: compute-bound {m['compute_bound']:.3g}, memory-bound at "
+                  f"{m['bandwidth_bytes_per_s'] / 1e9:.0f} GB/s {m['memory_bound']:.3g}, ensembles "
+                  f"{m['ensemble_compute_bound']:.3g} robot-steps/s (a model)")
+    print(f"load average while measuring: {load_start:.2f} at the start, {os.getloadavg()[0]:.2f} at the end "
+          f"(on {os.cpu_count()} cores)")
 
 
 if __name__ == "__main__":

@@ -67,9 +67,11 @@ def _arith_calls(path: Path) -> set[str]:
             if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name) and n.value.id == "arith"}
 
 
-@pytest.mark.parametrize("module", ["engine/kernels.py", "engine/numpy_path.py", "core/law.py", "core/formation.py"])
+@pytest.mark.parametrize("module", ["engine/kernels.py", "engine/numpy_path.py", "engine/member_blocks.py",
+                                    "core/law.py", "core/formation.py"])
 def test_the_engine_and_the_core_call_the_single_source(module):
     want = {
+        "engine/member_blocks.py": {"body_error", "error_rate", "formation_velocities", "dynamic_formation_law"},
         "engine/kernels.py": {"desired_motion", "desired_velocity", "body_error", "error_rate",
                               "formation_velocities", "dynamic_formation_law"},
         "engine/numpy_path.py": {"desired_motion", "desired_velocity", "body_error", "error_rate",
@@ -103,7 +105,8 @@ def _fingerprints(tree: ast.AST) -> list[str]:
 
 
 @pytest.mark.parametrize("module", ["engine/kernels.py", "engine/numpy_path.py", "engine/adaptive.py",
-                                    "engine/fixed.py", "engine/fastmath.py", "core/law.py", "core/formation.py",
+                                    "engine/fixed.py", "engine/fastmath.py", "engine/member_blocks.py",
+                                    "engine/order.py", "core/law.py", "core/formation.py", "core/extension.py",
                                     "core/tracking.py", "core/closed_loop.py"])
 def test_no_second_copy_of_the_law(module):
     assert _fingerprints(ast.parse((SRC / module).read_text())) == []

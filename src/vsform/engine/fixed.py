@@ -17,7 +17,7 @@ from typing import Literal, Protocol
 import numpy as np
 
 from vsform.core import arith
-from vsform.engine import kernels
+from vsform.engine import kernels, member_blocks
 from vsform.engine import order as memory_order
 from vsform.engine._jit import HAVE_NUMBA, max_threads, threads
 from vsform.engine.ensemble import Ensemble
@@ -50,15 +50,23 @@ class EngineOptions:
         Most bytes of output buffered between writes to the sink.
     threads : int or None
         Threads of the compiled engine (None: all of numba's, ``NUMBA_NUM_THREADS``, by default every
-        core). An ensemble of at least as many members as threads is split by members, a big formation
-        by robots (:func:`thread_plan`); too little work runs on one thread. The results are bit for bit
-        the same for any number of threads. The numpy backend runs on one thread whatever this says.
+        core). An ensemble of at least as many members as threads is split by members (by blocks of
+        members with ``inner_loop`` 'members'), a big formation by robots (:func:`thread_plan`); too
+        little work runs on one thread. The results are bit for bit the same for any number of threads.
+        The numpy backend runs on one thread whatever this says.
     order : 'auto', 'rcm', 'hilbert' or 'none'
         The robots' internal numbering (memory order, :mod:`vsform.engine.order`): reverse
         Cuthill-McKee of the graph, a Hilbert curve through the places at t = 0, or the user's own.
         'auto': the user's below 4096 robots or where it is already local (rings, grids), else RCM.
         Internal only: inputs are permuted before the kernels and the states back after them, and the
         results are bit for bit those of 'none'.
+    inner_loop : 'auto', 'members' or 'robots'
+        What the compiled engine's innermost loops run across: 'robots', one member at a time (the general
+        path, :mod:`vsform.engine.kernels`); 'members', blocks of members of one formation laid out
+        structure-of-arrays (:mod:`vsform.engine.member_blocks`: for ensembles of small formations, where
+        a loop over a few robots is too short to vectorise). 'auto': 'members' for ensembles of at most
+        :data:`BLOCK_MAX_ROBOTS` robots whose blocks are well filled (:func:`inner_loop_of`), else
+        'robots'. Bit for bit the same results either way. The numpy backend ignores it.
     """
 
     step: float = 0.01
@@ -69,6 +77,7 @@ class EngineOptions:
     max_output_bytes: int = 32 * 2**20
     threads: int | None = None
     order: memory_order.Order = "auto"
+    inner_loop: Literal["auto", "members", "robots"] = "auto"
 
     def resolved_threads(self) -> int:
         """The threads asked for: ``threads``, or all of numba's pool; checked against the pool."""
@@ -184,6 +193,41 @@ def thread_plan(threads: int, n_members: int, n_robots: int) -> tuple[str, int]:
     if n_members >= 2:
         return "members", min(threads, n_members)
     return "serial", 1
+
+
+#: ``inner_loop="auto"`` lays members out across the inner loop (:mod:`vsform.engine.member_blocks`) for
+#: formations of at most :data:`BLOCK_MAX_ROBOTS` robots whose blocks hold on average at least
+#: :data:`BLOCK_MIN_FILL` members (members of one formation share a block; a study whose every member has a
+#: formation of its own gets blocks of one), :data:`BLOCK_MIN_FILL_SMALL` up to :data:`BLOCK_SMALL_ROBOTS`
+#: robots. Measured (docs/performance.md): blocks of 32+ members are faster than one member at a time up to
+#: N = 3000 (64 against 74 ns per robot-step there, 41 against 98 at N = 100, 31 against 920 at N = 3); blocks
+#: of 16 lose from N = 100 on.
+BLOCK_MAX_ROBOTS = 512
+BLOCK_MIN_FILL = 16
+BLOCK_SMALL_ROBOTS = 32
+BLOCK_MIN_FILL_SMALL = 4
+
+
+def inner_loop_of(inner_loop: str, n_members: int, n_robots: int, nnz: int, form_of: np.ndarray) -> str:
+    """'members' or 'robots': what :attr:`EngineOptions.inner_loop` means for an ensemble of these sizes
+    (compiled engine only; the numpy backend vectorises over members and robots at once anyway).
+
+    Raises
+    ------
+    ScenarioError
+        For a value other than 'auto', 'members' or 'robots'.
+    """
+    if inner_loop in ("members", "robots"):
+        return inner_loop
+    if inner_loop != "auto":
+        raise ScenarioError(f"engine.inner_loop: expected auto, members or robots; got {inner_loop!r}")
+    if n_members < 2 or n_robots > BLOCK_MAX_ROBOTS:
+        return "robots"
+    width = member_blocks.width_for(n_robots, nnz)
+    counts = np.bincount(np.asarray(form_of, dtype=np.int64))
+    n_blocks = int(np.sum(-(-counts[counts > 0] // width)))
+    fill = BLOCK_MIN_FILL_SMALL if n_robots <= BLOCK_SMALL_ROBOTS else BLOCK_MIN_FILL
+    return "members" if n_members >= fill * n_blocks else "robots"
 
 
 def _multiple(value: float, step: float, what: str) -> int:
@@ -331,7 +375,10 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
             stepper = NumpyStepper(ens.indptr, ens.indices, ens.coupling, ens.dynamic_gains,
                                    ens.mass, ens.inertia, ens.form_of, dynamic, hold,
                                    ens.min_speed)
-        plan, parts = thread_plan(opt.resolved_threads() if backend == "numba" else 1, B, N)
+        n_threads = opt.resolved_threads() if backend == "numba" else 1
+        plan, parts = thread_plan(n_threads, B, N)
+        across = inner_loop_of(opt.inner_loop, B, N, ens.nnz, ens.form_of) == "members" and backend == "numba"
+        width = member_blocks.width_for(N, ens.nnz)
         per_out = max(1, B * N * K * 8)
         outs_per_chunk = max(1, opt.max_output_bytes // per_out)
         boundaries = sorted(set(jump_steps) | {n_total})
@@ -350,7 +397,16 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
                         ens.indptr, ens.indices, ens.coupling, ens.dynamic_gains,
                         ens.mass, ens.inertia, dynamic, hold, ens.min_speed,
                         z, phi, buf, status, status_info)
-                if plan == "serial":
+                if across:
+                    ptr, members = member_blocks.blocks_of(ens.form_of, np.flatnonzero(status == 0), width)
+                    n_blocks = ptr.size - 1
+                    b_parts = min(n_threads, n_blocks) if B * N >= MIN_WORK else 1
+                    if b_parts <= 1:
+                        member_blocks.rk4_blocks(1, ptr, members, width, *args)
+                    else:
+                        with threads(b_parts):
+                            member_blocks.rk4_blocks_parallel(b_parts, ptr, members, width, *args)
+                elif plan == "serial":
                     kernels.rk4_block(*args)
                 else:
                     kernel = kernels.rk4_block_members if plan == "members" else kernels.rk4_block_robots

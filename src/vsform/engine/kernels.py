@@ -25,6 +25,8 @@ Array layouts (all float64 unless noted; B members of an ensemble, N robots, K =
 from __future__ import annotations
 
 import math
+import types
+from collections.abc import Callable
 
 import numpy as np
 
@@ -75,9 +77,32 @@ def desired_robot(
 
 
 @njit_inline
+def _error_tail(
+    i: int, x_d: float, y_d: float, phi: float, v_d: float, w_d: float, th_vc: float, Z: np.ndarray,
+    dynamic: bool, phi_ref: np.ndarray, phi_out: np.ndarray, TRIG: np.ndarray, E: np.ndarray, R: np.ndarray,
+) -> None:
+    """Robot i's phase continuation, errors (14) and, ``dynamic`` (a literal at every call), rates
+    (15)/(33), from its desired motion (x_d, y_d, the wrapped phi of atan2, v_d, omega_d)."""
+    phi = phi + TWO_PI * math.floor((phi_ref[i] - phi) / TWO_PI + 0.5)
+    phi_out[i] = phi
+    th = Z[2, i]
+    s, c = sincos(th)
+    xe, ye, the = arith.body_error(x_d, y_d, th_vc + phi, Z[0, i], Z[1, i], th, c, s)
+    E[0, i] = xe
+    E[1, i] = ye
+    E[2, i] = the
+    TRIG[0, i] = s
+    TRIG[1, i] = c
+    if dynamic:
+        se, ce = sincos(the)
+        R[0, i], R[1, i], R[2, i] = arith.error_rate(xe, ye, ce, se, Z[3, i], Z[4, i], v_d, w_d)
+
+
+@njit_inline
 def errors_block(
     lo: int, hi: int, sig: np.ndarray, P: np.ndarray, const_place: bool, Z: np.ndarray, dynamic: bool,
     phi_ref: np.ndarray, phi_out: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, E: np.ndarray, R: np.ndarray,
+    X: np.ndarray, reuse: bool,
 ) -> None:
     """Desired motion (12)-(13), errors (14) and, dynamic, error rates (15)/(33) of robots lo..hi-1.
 
@@ -88,68 +113,76 @@ def errors_block(
     phi is continued from ``phi_ref`` (the value at the start of the step): the branch of atan2 nearest
     to it, as :class:`vsform.angle.AngleContinuation` does on its table. With ``const_place`` only
     P[0], P[1] are read (the derivatives of a constant place are zero).
+
+    The desired motion depends on the stage time alone, and RK4 evaluates at each time twice (stages 1
+    and 2 at t + h/2, stage 3 and the next step's stage 0 at t + h): it is stored in ``X`` (x_d, y_d and
+    atan2's phi) and ``DES`` (v_d, omega_d and their rates), and with ``reuse`` read back from them
+    instead of computed again -- the same numbers, computed once.
     """
     vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy = sig[0], sig[1], sig[2], sig[3], sig[4], sig[5], sig[6], sig[7]
     th_vc, w, dw, ddw, c_vc, s_vc, ux, uy = sig[8], sig[9], sig[10], sig[11], sig[12], sig[13], sig[14], sig[15]
-    # Four copies of one loop body, so that no loop carries a branch (LLVM vectorises branch-free loops).
-    if const_place and not dynamic:
+    # Copies of one loop body, so that no loop carries a branch (LLVM vectorises branch-free loops).
+    if reuse:
+        if dynamic:
+            for i in range(np.uint64(lo), np.uint64(hi)):
+                _error_tail(i, X[0, i], X[1, i], X[2, i], DES[0, i], DES[1, i], th_vc, Z, True, phi_ref, phi_out,
+                            TRIG, E, R)
+        else:
+            for i in range(np.uint64(lo), np.uint64(hi)):
+                _error_tail(i, X[0, i], X[1, i], X[2, i], DES[0, i], DES[1, i], th_vc, Z, False, phi_ref, phi_out,
+                            TRIG, E, R)
+    elif const_place and not dynamic:
         for i in range(np.uint64(lo), np.uint64(hi)):
             x_d, y_d, phi, v_d, w_d, dv_d, dw_d = desired_robot(
                 vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c_vc, s_vc, ux, uy,
                 P[0, i], P[1, i], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False,
             )
-            phi = phi + TWO_PI * math.floor((phi_ref[i] - phi) / TWO_PI + 0.5)
-            phi_out[i] = phi
-            th = Z[2, i]
-            s, c = sincos(th)
-            E[0, i], E[1, i], E[2, i] = arith.body_error(x_d, y_d, th_vc + phi, Z[0, i], Z[1, i], th, c, s)
-            TRIG[0, i] = s
-            TRIG[1, i] = c
+            X[0, i] = x_d
+            X[1, i] = y_d
+            X[2, i] = phi
             DES[0, i] = v_d
             DES[1, i] = w_d
+            _error_tail(i, x_d, y_d, phi, v_d, w_d, th_vc, Z, False, phi_ref, phi_out, TRIG, E, R)
     elif not dynamic:
         for i in range(np.uint64(lo), np.uint64(hi)):
             x_d, y_d, phi, v_d, w_d, dv_d, dw_d = desired_robot(
                 vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c_vc, s_vc, ux, uy,
                 P[0, i], P[1, i], P[2, i], P[3, i], P[4, i], P[5, i], P[6, i], P[7, i], False,
             )
-            phi = phi + TWO_PI * math.floor((phi_ref[i] - phi) / TWO_PI + 0.5)
-            phi_out[i] = phi
-            th = Z[2, i]
-            s, c = sincos(th)
-            E[0, i], E[1, i], E[2, i] = arith.body_error(x_d, y_d, th_vc + phi, Z[0, i], Z[1, i], th, c, s)
-            TRIG[0, i] = s
-            TRIG[1, i] = c
+            X[0, i] = x_d
+            X[1, i] = y_d
+            X[2, i] = phi
             DES[0, i] = v_d
             DES[1, i] = w_d
-    else:
+            _error_tail(i, x_d, y_d, phi, v_d, w_d, th_vc, Z, False, phi_ref, phi_out, TRIG, E, R)
+    elif const_place:
         for i in range(np.uint64(lo), np.uint64(hi)):
-            if const_place:
-                x_d, y_d, phi, v_d, w_d, dv_d, dw_d = desired_robot(
-                    vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c_vc, s_vc, ux, uy,
-                    P[0, i], P[1, i], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
-                )
-            else:
-                x_d, y_d, phi, v_d, w_d, dv_d, dw_d = desired_robot(
-                    vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c_vc, s_vc, ux, uy,
-                    P[0, i], P[1, i], P[2, i], P[3, i], P[4, i], P[5, i], P[6, i], P[7, i], True,
-                )
-            phi = phi + TWO_PI * math.floor((phi_ref[i] - phi) / TWO_PI + 0.5)
-            phi_out[i] = phi
-            th = Z[2, i]
-            s, c = sincos(th)
-            xe, ye, the = arith.body_error(x_d, y_d, th_vc + phi, Z[0, i], Z[1, i], th, c, s)
-            E[0, i] = xe
-            E[1, i] = ye
-            E[2, i] = the
-            TRIG[0, i] = s
-            TRIG[1, i] = c
+            x_d, y_d, phi, v_d, w_d, dv_d, dw_d = desired_robot(
+                vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c_vc, s_vc, ux, uy,
+                P[0, i], P[1, i], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True,
+            )
+            X[0, i] = x_d
+            X[1, i] = y_d
+            X[2, i] = phi
             DES[0, i] = v_d
             DES[1, i] = w_d
             DES[2, i] = dv_d
             DES[3, i] = dw_d
-            se, ce = sincos(the)
-            R[0, i], R[1, i], R[2, i] = arith.error_rate(xe, ye, ce, se, Z[3, i], Z[4, i], v_d, w_d)
+            _error_tail(i, x_d, y_d, phi, v_d, w_d, th_vc, Z, True, phi_ref, phi_out, TRIG, E, R)
+    else:
+        for i in range(np.uint64(lo), np.uint64(hi)):
+            x_d, y_d, phi, v_d, w_d, dv_d, dw_d = desired_robot(
+                vx, vy, vdx, vdy, vddx, vddy, vdddx, vdddy, w, dw, ddw, c_vc, s_vc, ux, uy,
+                P[0, i], P[1, i], P[2, i], P[3, i], P[4, i], P[5, i], P[6, i], P[7, i], True,
+            )
+            X[0, i] = x_d
+            X[1, i] = y_d
+            X[2, i] = phi
+            DES[0, i] = v_d
+            DES[1, i] = w_d
+            DES[2, i] = dv_d
+            DES[3, i] = dw_d
+            _error_tail(i, x_d, y_d, phi, v_d, w_d, th_vc, Z, True, phi_ref, phi_out, TRIG, E, R)
 
 
 @njit
@@ -157,8 +190,9 @@ def errors_stage(
     sig: np.ndarray, P: np.ndarray, const_place: bool, Z: np.ndarray, dynamic: bool, phi_ref: np.ndarray,
     phi_out: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, E: np.ndarray, R: np.ndarray,
 ) -> None:
-    """:func:`errors_block` of all robots."""
-    errors_block(0, Z.shape[1], sig, P, const_place, Z, dynamic, phi_ref, phi_out, DES, TRIG, E, R)
+    """:func:`errors_block` of all robots (the desired motion computed)."""
+    errors_block(0, Z.shape[1], sig, P, const_place, Z, dynamic, phi_ref, phi_out, DES, TRIG, E, R,
+                 np.empty((3, Z.shape[1])), False)
 
 
 @njit
@@ -376,12 +410,12 @@ def first_singular(DES: np.ndarray, min_speed: float, lo: int, hi: int) -> int:
 def _errors_part(
     lo: int, hi: int, sig: np.ndarray, P: np.ndarray, const_place: bool, Z: np.ndarray, dynamic: bool,
     phi_ref: np.ndarray, phi_out: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, E: np.ndarray, R: np.ndarray,
-    min_speed: float,
+    min_speed: float, X: np.ndarray, reuse: bool,
 ) -> int:
     """:func:`errors_block` of robots lo..hi-1, then :func:`first_singular` of them. (The passes of
     :func:`_member_steps` are functions of their own, not inlined: inside numba's parallel regions an
     inlined loop is not vectorised, a called function keeps its own SIMD code.)"""
-    errors_block(lo, hi, sig, P, const_place, Z, dynamic, phi_ref, phi_out, DES, TRIG, E, R)
+    errors_block(lo, hi, sig, P, const_place, Z, dynamic, phi_ref, phi_out, DES, TRIG, E, R, X, reuse)
     return first_singular(DES, min_speed, lo, hi)
 
 
@@ -418,7 +452,7 @@ def _member_steps(
     z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray,
     Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, D: np.ndarray, E: np.ndarray, R: np.ndarray,
     E2: np.ndarray, R2: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, HELD: np.ndarray, PH: np.ndarray,
-    PH_new: np.ndarray, BAD: np.ndarray,
+    PH_new: np.ndarray, BAD: np.ndarray, X: np.ndarray,
 ) -> None:
     """``n_steps`` RK4 steps of member b (see :func:`rk4_block`), its robots cut into ``n_parts`` contiguous
     parts (``prange``: the parts run on threads when this is compiled parallel, :data:`member_steps_parallel`;
@@ -427,8 +461,9 @@ def _member_steps(
     One pass over the robots per RK4 stage: the coupling sums, the law, the model and the stage's update
     of robot i (:func:`law_update_block`), then -- robot i's next state is all they need -- the desired
     motion and errors of the next stage (:func:`errors_block`) into a second error buffer, since the
-    sums of the robots after i still read this stage's errors. The buffers swap between passes; a pass
-    is one parallel region, its end the only synchronisation.
+    sums of the robots after i still read this stage's errors. The desired motion is computed at stages 1
+    and 3 and reused at stages 2 and 0 (the same stage times; :func:`errors_block`). The buffers swap
+    between passes; a pass is one parallel region, its end the only synchronisation.
 
     Each robot's numbers are computed by the same operations in the same order whatever the parts: a
     pass writes its robots' own entries only, the sums read the errors of the finished pass before, and
@@ -453,7 +488,8 @@ def _member_steps(
     for p in prange(n_parts):
         lo = (p * n) // n_parts
         hi = ((p + 1) * n) // n_parts
-        BAD[p] = _errors_part(lo, hi, sg, P, not place_varies, Z0, dynamic, PH, PH_new, DES, TRIG, E, R, min_speed)
+        BAD[p] = _errors_part(lo, hi, sg, P, not place_varies, Z0, dynamic, PH, PH_new, DES, TRIG, E, R, min_speed,
+                              X, False)
     bad = -1
     for p in range(n_parts):
         if BAD[p] >= 0:
@@ -479,6 +515,8 @@ def _member_steps(
             else:
                 nxt, s_nxt = 0, s + 1
             next_errors = (not hold or nxt == 0) and s_nxt < n_steps
+            # Stage 2 is at stage 1's time, stage 0 at the last step's stage-3 time: the same desired motion.
+            reuse = not hold and (nxt == 2 or nxt == 0)
             ts = 2 * s_nxt + STAGE_HALF_STEPS[nxt]
             P = place[g, ts if place_varies else 0]
             sg = sig[g, ts if next_errors else 0]
@@ -490,7 +528,7 @@ def _member_steps(
                           inertia_b, Z0, ZS, ACC, HELD, D, copy_phase, PH, PH_new, stage == 3 and write_out, out_row)
                 if next_errors:
                     BAD[p] = _errors_part(lo, hi, sg, P, not place_varies, src, dynamic, PH, PH_new, DES, TRIG, En, Rn,
-                                          min_speed)
+                                          min_speed, X, reuse)
             if next_errors:
                 bad = -1
                 for p in range(n_parts):
@@ -511,16 +549,32 @@ def _member_steps(
         phi[b, i] = PH[i]
 
 
-#: :func:`_member_steps` compiled serial (``prange`` is ``range``; one part) and parallel (the parts on threads).
+def twin(func: Callable, suffix: str) -> Callable:
+    """A second function object of ``func``'s code under another name (``name + suffix``), for a second
+    compilation of it with other flags. numba's on-disk cache keys a compiled function by its name, line,
+    signature and bytecode but not by its flags: ``njit(f)`` and ``njit(parallel=True)(f)`` would share
+    one cache entry, and a fresh process would load whichever was saved last for both (a serial kernel
+    running parallel regions at every pass, or a parallel one on one thread)."""
+    g = types.FunctionType(func.__code__, func.__globals__, func.__name__ + suffix, func.__defaults__,
+                           func.__closure__)
+    g.__qualname__ = func.__qualname__ + suffix
+    g.__module__ = func.__module__
+    g.__doc__ = func.__doc__
+    return g
+
+
+#: :func:`_member_steps` compiled serial (``prange`` is ``range``; one part) and parallel (the parts on
+#: threads), as two functions so that they are cached apart (:func:`twin`).
 member_steps = njit(_member_steps)
-member_steps_parallel = njit_parallel(_member_steps)
+member_steps_parallel = njit_parallel(twin(_member_steps, "_parallel"))
 
 
 @njit_inline
 def _work(k_state: int, n: int, n_parts: int) -> tuple:
     return (np.empty((k_state, n)), np.empty((k_state, n)), np.empty((k_state, n)), np.empty((k_state, n)),
             np.empty((3, n)), np.zeros((3, n)), np.empty((3, n)), np.zeros((3, n)), np.empty((4, n)),
-            np.empty((2, n)), np.empty((2, n)), np.empty(n), np.empty(n), np.empty(n_parts, dtype=np.int64))
+            np.empty((2, n)), np.empty((2, n)), np.empty(n), np.empty(n), np.empty(n_parts, dtype=np.int64),
+            np.empty((3, n)))
 
 
 @njit
@@ -541,13 +595,13 @@ def rk4_block(
     status_info[b] = (time, robot).
     """
     n_members, n, k_state = z.shape
-    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD = _work(k_state, n, 1)
+    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X = _work(k_state, n, 1)
     for b in range(n_members):
         if status[b] != 0:
             continue
         member_steps(1, b, n_steps, step0, h, every, out_base, sig, place, place_varies, form_of, indptr, indices,
                      coupling, dyn, mass, inertia, dynamic, hold, min_speed, z, phi, out, status, status_info,
-                     Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD)
+                     Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X)
 
 
 @njit
@@ -562,13 +616,13 @@ def rk4_block_robots(
     """:func:`rk4_block` with each member's robots split into ``n_parts`` parts run on the threads
     (big formations; members one after the other). Bit for bit :func:`rk4_block`."""
     n_members, n, k_state = z.shape
-    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD = _work(k_state, n, n_parts)
+    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X = _work(k_state, n, n_parts)
     for b in range(n_members):
         if status[b] != 0:
             continue
         member_steps_parallel(n_parts, b, n_steps, step0, h, every, out_base, sig, place, place_varies, form_of,
                               indptr, indices, coupling, dyn, mass, inertia, dynamic, hold, min_speed, z, phi, out,
-                              status, status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD)
+                              status, status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X)
 
 
 @njit_parallel
@@ -585,10 +639,10 @@ def rk4_block_members(
     interact, so this is bit for bit :func:`rk4_block`."""
     n_members, n, k_state = z.shape
     for p in prange(n_parts):
-        Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD = _work(k_state, n, 1)
+        Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X = _work(k_state, n, 1)
         for b in range((p * n_members) // n_parts, ((p + 1) * n_members) // n_parts):
             if status[b] != 0:
                 continue
             member_steps(1, b, n_steps, step0, h, every, out_base, sig, place, place_varies, form_of, indptr,
                          indices, coupling, dyn, mass, inertia, dynamic, hold, min_speed, z, phi, out, status,
-                         status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD)
+                         status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X)

@@ -180,6 +180,11 @@ class LeaderFollowerLoop:
     names = property(lambda self: self.system.names)
     law = property(lambda self: self.system.law)
     formation = property(lambda self: self.system.formation)
+    is_paper = False  # not law (16): the compiled closed loop does not run it (integrate, compiled=False)
+
+    def custom_parts(self) -> list[str]:
+        """What is not the paper's closed loop (:meth:`System.custom_parts`): the baseline's law."""
+        return ["the leader-follower baseline (Desai et al. 2001)"]
 
     def evaluate(self, t: np.ndarray, state: np.ndarray, desired: DesiredMotion | None = None) -> Evaluation:
         """The closed loop at times t (n_t,) for states (n_t, N, 3): leaders' (16), then followers' law

@@ -481,3 +481,17 @@ def test_numbers_as_text_become_numeric_columns_and_runs_count_from_one(tmp_path
     # the run files keep their 0-based plan positions (so a sweep begun before resumes into the same table)
     rec = json.loads((tmp_path / "out" / "runs" / f"{res.rows[3]['run_id']}.json").read_text())
     assert (rec["run"], rec["repeat"]) == (3, 1)
+
+
+def test_pool_workers_share_the_cores_between_their_engines():
+    """Each of w pool workers runs its fixed-step engine on cpu_count // w threads (not every core each);
+    in one process the engine takes all of them."""
+    import os
+
+    from vsform.sweep.execute import engine_options
+    from vsform.sweep.spec import EngineSpec
+
+    spec = EngineSpec(step=0.01)
+    assert engine_options(spec).threads is None
+    assert engine_options(spec, 2).threads == max(1, (os.cpu_count() or 1) // 2)
+    assert engine_options(spec, 10_000).threads == 1

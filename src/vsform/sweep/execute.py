@@ -218,11 +218,16 @@ class SweepWarning(UserWarning):
     when :func:`run_sweep` is given no ``notify``."""
 
 
-def engine_options(engine: EngineSpec) -> EngineOptions:
-    """The :class:`vsform.engine.EngineOptions` of a sweep's fixed-step runs (``engine.step`` given)."""
+def engine_options(engine: EngineSpec, workers: int = 1) -> EngineOptions:
+    """The :class:`vsform.engine.EngineOptions` of a sweep's fixed-step runs (``engine.step`` given).
+
+    ``workers`` processes share the machine's cores: each engine gets its share of threads (all of them in
+    one process), not every core each -- the results are the same for any thread count."""
     if engine.step is None:
         raise ValueError("engine_options: the sweep has no engine.step")
-    return EngineOptions(step=float(engine.step), law_evaluation=engine.law_evaluation, backend=engine.backend)
+    threads = None if workers <= 1 else max(1, (os.cpu_count() or 1) // workers)
+    return EngineOptions(step=float(engine.step), law_evaluation=engine.law_evaluation, backend=engine.backend,
+                         threads=threads)
 
 
 def run_one(task: RunTask) -> dict[str, Any]:
@@ -525,7 +530,7 @@ def run_sweep(
     todo = [(s, r) for s, r in zip(specs, routes, strict=True) if s.run_id not in done]
     n_workers = workers or os.cpu_count() or 1
     units = batches([s for s, _ in todo], [r for _, r in todo], sweep.engine, n_workers)
-    options = engine_options(sweep.engine) if fixed else None
+    options = engine_options(sweep.engine, n_workers if n_workers > 1 and dask is None else 1) if fixed else None
     tasks = [BatchTask(unit, base, source, sweep.metrics, None) if rs[0].structure is None
              else BatchTask(unit, base, source, sweep.metrics, options,
                             tuple(r.scenario for r in rs if r.scenario is not None)

@@ -498,9 +498,12 @@ def test_ctrl_c_ends_every_process_and_writes_the_results(tmp_path: Path) -> Non
 def test_an_interrupt_while_the_processes_start_ends_the_run_promptly(tmp_path: Path, sig: int, clock: str) -> None:
     """Ctrl-C (or SIGTERM) right after the processes are spawned, before any of them has subscribed: the
     stop message must still reach them (it is published again until they are gone), so the run ends at
-    once -- not at the end of its 120 s -- every process ends, and the run is written, interrupted."""
+    once -- not at the end of its 1200 s -- every process ends, and the run is written, interrupted. (A
+    lockstep run on a quiet machine simulates tens of seconds per second of wall time, and the stop takes
+    a republish period or two to reach agents that subscribe late: one CI run stopped at t = 57 s of a
+    120 s run. The bound is a tenth of the run: "at once", against "at its end".)"""
     out = tmp_path / "early"
-    duration = 120.0
+    duration = 1200.0
     cmd = [sys.executable, "-m", "vsform.cli", "launch", str(EXPERIMENT), "--out", str(out), "--no-figures",
            "--set", "sample_period=0.05", "--set", f"duration={duration:g}", "--clock", clock]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -521,7 +524,7 @@ def test_an_interrupt_while_the_processes_start_ends_the_run_promptly(tmp_path: 
             proc.kill()
             proc.wait()
     assert proc.returncode == 130, stderr
-    assert waited < 45.0  # start-up, the stop, the recorder's write: seconds, far from the 120 s run
+    assert waited < 45.0  # start-up, the stop, the recorder's write: seconds, far from the 1200 s run
     res = load_result(out / "result.nc")
     rt = json.loads((out / "runtime.json").read_text())["info"]
     assert not rt["complete"] and rt["runtime"]["world"]["stop_reason"] == "interrupted (Ctrl-C)"

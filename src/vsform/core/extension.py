@@ -34,6 +34,7 @@ import numpy as np
 from vsform.core import arith
 from vsform.core.formation import DesiredMotion
 from vsform.core.law import DynamicGains, TrackingGains
+from vsform.core.unicycle import dynamic_unicycle, kinematic_unicycle
 from vsform.errors import SimulationError, short_repr
 
 LawKind = Literal["kinematic", "dynamic"]
@@ -241,13 +242,10 @@ class UnicyclePlant(Plant):
         return pose.copy() if self.input == "velocity" else np.concatenate([pose, velocity], axis=-1)
 
     def derivative(self, t: np.ndarray, state: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-        th = state[..., 2]
+        """(10) or (29), by the core's own functions (:mod:`vsform.core.unicycle`)."""
         if self.input == "velocity":
-            v, w = inputs[..., 0], inputs[..., 1]
-            return np.stack([v * np.cos(th), v * np.sin(th), w], axis=-1)
-        v, w = state[..., 3], state[..., 4]
-        return np.stack([v * np.cos(th), v * np.sin(th), w, inputs[..., 0] / self.mass,
-                         inputs[..., 1] / self.inertia], axis=-1)
+            return kinematic_unicycle(state, inputs[..., 0], inputs[..., 1])
+        return dynamic_unicycle(state, inputs[..., 0], inputs[..., 1], self.mass, self.inertia)
 
     def velocity(self, state: np.ndarray) -> np.ndarray:
         if self.input == "velocity":

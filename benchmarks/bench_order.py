@@ -30,8 +30,6 @@ import os
 import time
 from dataclasses import replace
 
-os.environ.setdefault("OMP_WAIT_POLICY", "passive")
-
 from vsform.engine import EngineOptions, Ensemble, large_formation, run_ensemble
 from vsform.engine import order as memory_order
 

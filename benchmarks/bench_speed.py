@@ -56,7 +56,6 @@ from dataclasses import replace
 # the compiled engine's threads are chosen per run (EngineOptions(threads=...)).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
-os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 
 import numpy as np
 
@@ -196,13 +195,15 @@ def thread_scaling(quick: bool) -> tuple[dict, dict, dict]:
         return r.ru_utime + r.ru_stime
 
     most = max_threads()
-    q = 0.25 if quick else 1.0
-    cases = {str(n): (large_formation(n, "ring", duration=1.0, output_step=1.0), s)
-             for n, s in ((10_000, max(20, int(200 * q))), (100_000, max(4, int(20 * q))), (1_000_000, 2))}
-    cases["ensemble"] = (ensemble_of_triangles(10_000), max(20, int(200 * q)))
+    # About 6e6 robot-steps per run (3e6 quick), 0.2-0.8 s on one thread: a run of a few hundredths of
+    # a second measures the start of the threads more than their work.
+    q = 0.5 if quick else 1.0
+    cases = {str(n): (large_formation(n, "ring", duration=1.0, output_step=1.0), max(2, int(s * q)))
+             for n, s in ((10_000, 600), (100_000, 60), (1_000_000, 6))}
+    cases["ensemble"] = (ensemble_of_triangles(10_000), int(200 * q))
     wall: dict = {t: {} for t in range(1, most + 1)}
     cpu_ns: dict = {t: {} for t in range(1, most + 1)}
-    rounds = 3
+    rounds = 4
     for key, (ens, n_steps) in cases.items():
         e = with_duration(ens, n_steps)
         for t in range(1, most + 1):

@@ -144,3 +144,22 @@ def test_threads_are_checked():
             EngineOptions(threads=bad).resolved_threads()  # type: ignore[arg-type]
     with pytest.raises(ScenarioError, match="NUMBA_NUM_THREADS"):
         EngineOptions(threads=max_threads() + 1).resolved_threads()
+
+
+@pytest.mark.parametrize(("env", "expected"), [
+    ({}, "20000"),                                   # the engine's bounded spin
+    ({"GOMP_SPINCOUNT": "5"}, "5"),                  # the user's own setting is kept
+    ({"OMP_WAIT_POLICY": "passive"}, None),          # a wait policy of the user's: no spin count added
+])
+def test_openmp_threads_spin_a_bounded_while_unless_the_user_chose(env, expected):
+    """The threads wait between the parallel regions of the RK4 stages by a bounded spin
+    (GOMP_SPINCOUNT), set when the engine loads unless the user set OpenMP's waiting themselves."""
+    import os
+    import subprocess
+    import sys
+
+    base = {k: v for k, v in os.environ.items() if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
+    code = "import os, vsform.engine; print(os.environ.get('GOMP_SPINCOUNT'))"
+    out = subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == str(expected)

@@ -22,10 +22,17 @@ from typing import Any, TypeVar
 F = TypeVar("F", bound=Callable[..., Any])
 
 # numba's parallel loops run on OpenMP when it is there (its default layer order: tbb, omp, workqueue).
-# OpenMP's threads spin between parallel regions by default; on a machine shared with other jobs the
-# spinning takes the cores the work needs, so they sleep unless the user said otherwise. Set before
-# numba loads the OpenMP runtime (it reads the variable once).
-os.environ.setdefault("OMP_WAIT_POLICY", "passive")
+# Between parallel regions OpenMP's threads either spin or sleep. Sleeping (OMP_WAIT_POLICY=passive)
+# costs a wake-up of tens to hundreds of microseconds per region on a virtual machine, and the engine
+# opens one region per RK4 stage: 2 threads gave 0.89x at 10^4 robots and 1.75x at 10^5 that way.
+# Spinning without end (libgomp's "active") takes the cores of a shared machine from other jobs. So the
+# threads spin a bounded while and then sleep: GOMP_SPINCOUNT=20000, about 0.5 ms of spinning on this
+# project's machine (measured: 10^4 spins 0.3 ms, 10^5 2.6 ms), longer than the gap between two regions
+# of a stage and short enough to cost a shared machine nothing that matters. Set only where the user set
+# neither variable, and before numba loads the OpenMP runtime (it reads them once). See
+# docs/performance.md, 'All cores'.
+if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
+    os.environ["GOMP_SPINCOUNT"] = "20000"
 
 try:  # pragma: no cover - depends on the environment
     import numba as _numba

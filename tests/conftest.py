@@ -70,3 +70,51 @@ def triangle(law: str = "kinematic", duration: float = 20.0, coupled: bool = Tru
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+# The compiled kernels run directly (tests of the engine's threads and stencil rows).
+def ensemble_of(base, b: int, seed: int):
+    """B members of one structure with seeded gains and initial poses."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(seed)
+    z0 = np.repeat(base.initial_state, b, axis=0)
+    z0[..., :2] += rng.uniform(-1.0, 1.0, size=z0[..., :2].shape)
+    z0[..., 2] += rng.uniform(-0.3, 0.3, size=z0[..., 2].shape)
+    return replace(base, form_of=np.zeros(b, dtype=np.int64),
+                   coupling=base.coupling * rng.uniform(0.5, 2.0, size=(b, 3, 1)),
+                   dynamic_gains=np.repeat(base.dynamic_gains, b, axis=0) * rng.uniform(0.8, 1.2, size=(b, 3, 1)),
+                   mass=np.repeat(base.mass, b, axis=0), inertia=np.repeat(base.inertia, b, axis=0),
+                   initial_state=z0, systems=None)
+
+
+def kernel_run(ens, kernel: str, parts: int, hold: bool, n_steps: int = 30, every: int = 4, rows: str = "csr"):
+    """Run the compiled one-member kernels directly (``kernel`` 'serial', 'robots' or 'members', on
+    ``parts`` parts). States after n_steps, the decimated output, phi, status and its (time, robot);
+    ``rows`` 'csr' (every row through the CSR loop) or 'stencil' (:func:`vsform.engine.stencil.row_runs`)."""
+    from vsform.engine import kernels, stencil
+    from vsform.engine.fixed import initial_phase, place_signals, vc_signals
+
+    h = 0.01
+    t = np.arange(2 * n_steps + 1) * (0.5 * h)
+    sig = np.ascontiguousarray(vc_signals(ens, t))
+    place, varies = place_signals(ens, t)
+    B, N, K = ens.initial_state.shape
+    z = ens.initial_state.copy()
+    phi = initial_phase(ens)
+    out = np.full((n_steps // every, B, N, K), np.nan)
+    status, info = np.zeros(B, dtype=np.int64), np.zeros((B, 2))
+    args = (n_steps, 0, h, every, 1, sig, place, varies, ens.form_of, ens.indptr, ens.indices, ens.coupling,
+            ens.dynamic_gains, ens.mass, ens.inertia, ens.law == "dynamic", hold, ens.min_speed,
+            z, phi, out, status, info,
+            kernels.csr_rows(B, N) if rows == "csr" else stencil.row_runs(ens.indptr, ens.indices, ens.coupling))
+    if kernel == "serial":
+        kernels.rk4_block(*args)
+    else:
+        getattr(kernels, f"rk4_block_{kernel}")(parts, *args)
+    return z, out, phi, status, info
+
+
+def same(a: tuple, b: tuple) -> None:
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)

@@ -158,7 +158,7 @@ def test_a_diverging_member_stays_apart():
         args = (n, 0, 0.01, n, 1, sig, place, varies, ens.form_of, ens.indptr, ens.indices, ens.coupling,
                 ens.dynamic_gains, ens.mass, ens.inertia, False, False, ens.min_speed, z, phi, out, status, info)
         if inner == "robots":
-            kernels.rk4_block(*args)
+            kernels.rk4_block(*args, kernels.csr_rows(*z.shape[:2]))
         else:
             ptr, members = member_blocks.blocks_of(ens.form_of, np.arange(ens.n_members), 4)
             member_blocks.rk4_blocks(1, ptr, members, 4, *args)

@@ -13,54 +13,16 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import ensemble_of as _ensemble_of
+from conftest import kernel_run as _kernel_run
+from conftest import same as _same
 from conftest import triangle
 
-from vsform.engine import HAVE_NUMBA, EngineOptions, Ensemble, fixed, kernels, large_formation, run_ensemble
+from vsform.engine import HAVE_NUMBA, EngineOptions, Ensemble, fixed, large_formation, run_ensemble
 from vsform.engine._jit import max_threads
 from vsform.errors import ScenarioError
 
 needs_numba = pytest.mark.skipif(not HAVE_NUMBA, reason="threads are the compiled path's (extra [fast])")
-
-
-def _ensemble_of(base: Ensemble, b: int, seed: int) -> Ensemble:
-    """B members of one structure with seeded gains and initial poses."""
-    rng = np.random.default_rng(seed)
-    z0 = np.repeat(base.initial_state, b, axis=0)
-    z0[..., :2] += rng.uniform(-1.0, 1.0, size=z0[..., :2].shape)
-    z0[..., 2] += rng.uniform(-0.3, 0.3, size=z0[..., 2].shape)
-    return replace(base, form_of=np.zeros(b, dtype=np.int64),
-                   coupling=base.coupling * rng.uniform(0.5, 2.0, size=(b, 3, 1)),
-                   dynamic_gains=np.repeat(base.dynamic_gains, b, axis=0) * rng.uniform(0.8, 1.2, size=(b, 3, 1)),
-                   mass=np.repeat(base.mass, b, axis=0), inertia=np.repeat(base.inertia, b, axis=0),
-                   initial_state=z0, systems=None)
-
-
-def _kernel_run(ens: Ensemble, kernel: str, parts: int, hold: bool, n_steps: int = 30, every: int = 4):
-    """States after n_steps of the given kernel, the decimated output, phi, status and its (time, robot)."""
-    from vsform.engine.fixed import initial_phase, place_signals, vc_signals
-
-    h = 0.01
-    t = np.arange(2 * n_steps + 1) * (0.5 * h)
-    sig = np.ascontiguousarray(vc_signals(ens, t))
-    place, varies = place_signals(ens, t)
-    B, N, K = ens.initial_state.shape
-    z = ens.initial_state.copy()
-    phi = initial_phase(ens)
-    out = np.full((n_steps // every, B, N, K), np.nan)
-    status, info = np.zeros(B, dtype=np.int64), np.zeros((B, 2))
-    args = (n_steps, 0, h, every, 1, sig, place, varies, ens.form_of, ens.indptr, ens.indices, ens.coupling,
-            ens.dynamic_gains, ens.mass, ens.inertia, ens.law == "dynamic", hold, ens.min_speed,
-            z, phi, out, status, info)
-    if kernel == "serial":
-        kernels.rk4_block(*args)
-    else:
-        getattr(kernels, f"rk4_block_{kernel}")(parts, *args)
-    return z, out, phi, status, info
-
-
-def _same(a: tuple, b: tuple) -> None:
-    for x, y in zip(a, b, strict=True):
-        np.testing.assert_array_equal(x, y)
 
 
 @needs_numba
@@ -74,6 +36,7 @@ def test_robots_split_is_bit_for_bit_serial(law, hold, topology):
     assert np.isfinite(want[0]).all() and not want[3].any()
     for parts in (1, 2, 3, 7):
         _same(_kernel_run(ens, "robots", parts, hold), want)
+        _same(_kernel_run(ens, "robots", parts, hold, rows="stencil"), want)  # stencil rows: the same bits
 
 
 @needs_numba

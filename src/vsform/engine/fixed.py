@@ -17,7 +17,7 @@ from typing import Literal, Protocol
 import numpy as np
 
 from vsform.core import arith
-from vsform.engine import kernels, member_blocks
+from vsform.engine import kernels, member_blocks, stencil
 from vsform.engine import order as memory_order
 from vsform.engine._jit import HAVE_NUMBA, max_threads, threads
 from vsform.engine.ensemble import Ensemble
@@ -67,6 +67,13 @@ class EngineOptions:
         a loop over a few robots is too short to vectorise). 'auto': 'members' for ensembles of at most
         :data:`BLOCK_MAX_ROBOTS` robots whose blocks are well filled (:func:`inner_loop_of`), else
         'robots'. Bit for bit the same results either way. The numpy backend ignores it.
+    coupling_rows : 'auto' or 'csr'
+        How the compiled engine walks the rows of (18)-(20) one member at a time: 'auto' runs rows that
+        form a stencil -- the neighbours of robot i at fixed offsets, as in rings, paths and grids in
+        their own numbering -- in loops without gathers that vectorise (:mod:`vsform.engine.stencil`),
+        for formations of at least :data:`vsform.engine.stencil.MIN_ROBOTS` robots, and the others
+        through the CSR loop; 'csr': every row through the CSR loop. Bit for bit the same results either
+        way. The numpy backend and blocks of members ignore it.
     """
 
     step: float = 0.01
@@ -78,6 +85,7 @@ class EngineOptions:
     threads: int | None = None
     order: memory_order.Order = "auto"
     inner_loop: Literal["auto", "members", "robots"] = "auto"
+    coupling_rows: Literal["auto", "csr"] = "auto"
 
     def resolved_threads(self) -> int:
         """The threads asked for: ``threads``, or all of numba's pool; checked against the pool."""
@@ -379,6 +387,11 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
         plan, parts = thread_plan(n_threads, B, N)
         across = inner_loop_of(opt.inner_loop, B, N, ens.nnz, ens.form_of) == "members" and backend == "numba"
         width = member_blocks.width_for(N, ens.nnz)
+        if opt.coupling_rows not in ("auto", "csr"):
+            raise ScenarioError(f"engine.coupling_rows: expected auto or csr; got {opt.coupling_rows!r}")
+        rows = kernels.csr_rows(B, N)
+        if stepper is None and not across and opt.coupling_rows == "auto" and N >= stencil.MIN_ROBOTS:
+            rows = stencil.row_runs(ens.indptr, ens.indices, ens.coupling)
         per_out = max(1, B * N * K * 8)
         outs_per_chunk = max(1, opt.max_output_bytes // per_out)
         boundaries = sorted(set(jump_steps) | {n_total})
@@ -407,11 +420,11 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
                         with threads(b_parts):
                             member_blocks.rk4_blocks_parallel(b_parts, ptr, members, width, *args)
                 elif plan == "serial":
-                    kernels.rk4_block(*args)
+                    kernels.rk4_block(*args, rows)
                 else:
                     kernel = kernels.rk4_block_members if plan == "members" else kernels.rk4_block_robots
                     with threads(parts):
-                        kernel(parts, *args)
+                        kernel(parts, *args, rows)
             else:
                 stepper.run(n, s0, h, every, out_base, sig, place, varies, z, phi, buf, status, status_info)
             if status.any():
@@ -446,7 +459,7 @@ def run_ensemble(ensemble: Ensemble, options: EngineOptions | None = None, sink:
     finally:
         states = sink.close(ok)
     info = {"engine": backend, "step": h, "law_evaluation": opt.law_evaluation, "steps": n_total,
-            "robot_steps": n_total * B * N}
+            "robot_steps": n_total * B * N, "stencil_rows": stencil.stencil_fraction(rows)}
     return EngineOutput(t=t_out, state=states, law=ensemble.law, info=info)  # type: ignore[arg-type]
 
 

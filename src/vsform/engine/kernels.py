@@ -289,6 +289,160 @@ def held_block(
 
 
 @njit_inline
+def _law_tail(
+    i: int, stage: int, hold: bool, dynamic: bool, a: float, half: float, sixth: float,
+    sx: float, sy: float, st: float, rx: float, ry: float, rt: float,
+    E: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
+) -> None:
+    """Robot i's law (16) or (36) from its coupled sums (sx, sy, st of (18)-(20) times the errors; rx, ry,
+    rt of the same rows times the rates (33), dynamic only), the model (10) or (29), and RK4 stage
+    ``stage``'s update (``a``: the stage's step to the next stage state, h/2 or h). The body of
+    :func:`_law_loop` (sums over CSR rows, or read from a stencil strip's stored sums): called with literal
+    flags there, so that the branches fold and the loop vectorises."""
+    v_d = DES[0, i]
+    w_d = DES[1, i]
+    s = TRIG[0, i]
+    c = TRIG[1, i]
+    if dynamic:
+        src = Z0 if stage == 0 else ZS
+        v = src[3, i]
+        w = src[4, i]
+        _, _, force, torque = arith.dynamic_formation_law(
+            v_d, w_d, DES[2, i], DES[3, i], sx, sy, st, rx, ry, rt, E[0, i], v, w,
+            dyn[0, i], dyn[1, i], dyn[2, i], mass[i], inertia[i])
+        d0 = v * c
+        d1 = v * s
+        d2 = w
+        d3 = force / mass[i]
+        d4 = torque / inertia[i]
+        if hold:
+            HELD[0, i] = force
+            HELD[1, i] = torque
+    else:
+        v, w = arith.formation_velocities(v_d, w_d, sx, sy, st)
+        d0 = v * c
+        d1 = v * s
+        d2 = w
+        d3 = 0.0
+        d4 = 0.0
+        if hold:
+            HELD[0, i] = v
+            HELD[1, i] = w
+    if stage == 0:
+        ACC[0, i] = d0
+        ACC[1, i] = d1
+        ACC[2, i] = d2
+        ZS[0, i] = Z0[0, i] + half * d0
+        ZS[1, i] = Z0[1, i] + half * d1
+        ZS[2, i] = Z0[2, i] + half * d2
+        if dynamic:
+            ACC[3, i] = d3
+            ACC[4, i] = d4
+            ZS[3, i] = Z0[3, i] + half * d3
+            ZS[4, i] = Z0[4, i] + half * d4
+    elif stage < 3:
+        ACC[0, i] = ACC[0, i] + 2.0 * d0
+        ACC[1, i] = ACC[1, i] + 2.0 * d1
+        ACC[2, i] = ACC[2, i] + 2.0 * d2
+        ZS[0, i] = Z0[0, i] + a * d0
+        ZS[1, i] = Z0[1, i] + a * d1
+        ZS[2, i] = Z0[2, i] + a * d2
+        if dynamic:
+            ACC[3, i] = ACC[3, i] + 2.0 * d3
+            ACC[4, i] = ACC[4, i] + 2.0 * d4
+            ZS[3, i] = Z0[3, i] + a * d3
+            ZS[4, i] = Z0[4, i] + a * d4
+    else:
+        Z0[0, i] = Z0[0, i] + sixth * (ACC[0, i] + d0)
+        Z0[1, i] = Z0[1, i] + sixth * (ACC[1, i] + d1)
+        Z0[2, i] = Z0[2, i] + sixth * (ACC[2, i] + d2)
+        if dynamic:
+            Z0[3, i] = Z0[3, i] + sixth * (ACC[3, i] + d3)
+            Z0[4, i] = Z0[4, i] + sixth * (ACC[4, i] + d4)
+
+
+@njit_inline
+def _law_loop(
+    lo: int, hi: int, from_csr: bool, stage: int, hold: bool, dynamic: bool, a: float, half: float, sixth: float,
+    indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray, SB: np.ndarray,
+    DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
+) -> None:
+    """:func:`_law_tail` of robots lo..hi-1, their coupled sums over their CSR rows (``from_csr``: sx = 0.0,
+    then sx += C^x[i, j] xe_j in the row's order, likewise y, theta and, dynamic, the rates) or read from
+    the strip's stored sums ``SB`` (6, :data:`STRIP`; robot lo in column 0). Called with literal flags
+    (:func:`_law_loop_literal`): a loop with branches in its body does not vectorise, and the branches
+    of a loop over runtime flags cost the CSR loop 5x (measured: 55 against 10 ns per robot)."""
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        if from_csr:
+            sx = 0.0
+            sy = 0.0
+            st = 0.0
+            rx = 0.0
+            ry = 0.0
+            rt = 0.0
+            for k in range(indptr[i], indptr[i + np.uint64(1)]):
+                j = indices[k]
+                sx += C[0, k] * E[0, j]
+                sy += C[1, k] * E[1, j]
+                st += C[2, k] * E[2, j]
+                if dynamic:
+                    rx += C[0, k] * R[0, j]
+                    ry += C[1, k] * R[1, j]
+                    rt += C[2, k] * R[2, j]
+        else:
+            q = i - np.uint64(lo)
+            sx = SB[0, q]
+            sy = SB[1, q]
+            st = SB[2, q]
+            rx = SB[3, q]
+            ry = SB[4, q]
+            rt = SB[5, q]
+        _law_tail(i, stage, hold, dynamic, a, half, sixth, sx, sy, st, rx, ry, rt, E, DES, TRIG, dyn, mass,
+                  inertia, Z0, ZS, ACC, HELD)
+
+
+@njit_inline
+def _law_loop_literal(
+    lo: int, hi: int, from_csr: bool, stage: int, hold: bool, dynamic: bool, a: float, half: float, sixth: float,
+    indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray, SB: np.ndarray,
+    DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
+) -> None:
+    """:func:`_law_loop` with ``stage``, ``hold`` and ``dynamic`` made literal: one copy of the loop per
+    case (the law runs with ``hold`` at stage 0 only; stages 1 and 2 differ in ``a`` alone).
+    ``from_csr`` is literal at every call of this function."""
+    if dynamic:
+        if stage == 0:
+            if hold:
+                _law_loop(lo, hi, from_csr, 0, True, True, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
+                          dyn, mass, inertia, Z0, ZS, ACC, HELD)
+            else:
+                _law_loop(lo, hi, from_csr, 0, False, True, a, half, sixth, indptr, indices, C, E, R, SB, DES,
+                          TRIG, dyn, mass, inertia, Z0, ZS, ACC, HELD)
+        elif stage < 3:
+            _law_loop(lo, hi, from_csr, 1, False, True, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
+                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
+        else:
+            _law_loop(lo, hi, from_csr, 3, False, True, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
+                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
+    elif stage == 0:
+        if hold:
+            _law_loop(lo, hi, from_csr, 0, True, False, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
+                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
+        else:
+            _law_loop(lo, hi, from_csr, 0, False, False, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
+                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
+    elif stage < 3:
+        _law_loop(lo, hi, from_csr, 1, False, False, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
+                  dyn, mass, inertia, Z0, ZS, ACC, HELD)
+    else:
+        _law_loop(lo, hi, from_csr, 3, False, False, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
+                  dyn, mass, inertia, Z0, ZS, ACC, HELD)
+
+
+@njit_inline
 def law_update_block(
     lo: int, hi: int, stage: int, hold: bool, dynamic: bool, h: float,
     indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray,
@@ -297,92 +451,177 @@ def law_update_block(
 ) -> None:
     """One pass per robot of lo..hi-1: coupled sums over its CSR rows of (18)-(20), the law (16) or (36) with the
     model (10) or (29), and RK4 stage ``stage``'s update -- fused, so that the sums and derivatives never
-    go to memory (the engine is bound by memory traffic, not arithmetic).
+    go to memory (:func:`_law_loop`, :func:`_law_tail`).
 
     Same calls as :func:`coupled`, :func:`kinematic_law` / :func:`dynamic_law` and the stage update
     of :func:`rk4_block` (and of the numpy path). ``ZS`` holds this stage's state on entry (stages 1-3)
     and the next stage's state on exit; only robot i's own entries are read before they are written.
+    The loop stays scalar (the gathers through ``indices``); rows that form a stencil run without them
+    (:func:`law_update_rows`).
     """
     half = 0.5 * h
     sixth = h / 6.0
     a = half if stage < 2 else h
-    k_state = Z0.shape[0]
+    _law_loop_literal(lo, hi, True, stage, hold, dynamic, a, half, sixth, indptr, indices, C, E, R, E, DES, TRIG,
+                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
+
+
+#: Kinds of a run of rows (:mod:`vsform.engine.stencil`): CSR rows, or rows whose entries are the
+#: robots at fixed offsets, in a stencil of 3 or of 5.
+ROWS_CSR = 0
+ROWS_STENCIL3 = 1
+ROWS_STENCIL5 = 2
+
+#: Robots per strip of a stencil run: the sums of a strip are stored (6 x STRIP floats, in L1) and read
+#: back by the law's loop, so that both loops vectorise.
+STRIP = 256
+
+
+@njit_inline
+def _sums_stencil3(
+    lo: int, hi: int, dynamic: bool, o: np.ndarray, G: np.ndarray, E: np.ndarray, R: np.ndarray, SB: np.ndarray,
+) -> None:
+    """Coupled sums of robots lo..hi-1 whose rows are the stencil of offsets ``o`` (3 of them, uint64:
+    i + o wraps to i - |o| for a negative offset, and an unsigned index is not wrapped by numba), with the
+    entries of C^x, C^y, C^theta in ``G`` (3 entries, 3 matrices, N): the terms of the CSR row in its own
+    order, each added to the sum from 0.0, as :func:`law_update_block` adds them -- the same rounding."""
+    o0 = o[0]
+    o1 = o[1]
+    o2 = o[2]
     for i in range(np.uint64(lo), np.uint64(hi)):
+        k = i - np.uint64(lo)
         sx = 0.0
         sy = 0.0
         st = 0.0
-        rx = 0.0
-        ry = 0.0
-        rt = 0.0
-        for k in range(indptr[i], indptr[i + np.uint64(1)]):
-            j = indices[k]
-            sx += C[0, k] * E[0, j]
-            sy += C[1, k] * E[1, j]
-            st += C[2, k] * E[2, j]
-            if dynamic:
-                rx += C[0, k] * R[0, j]
-                ry += C[1, k] * R[1, j]
-                rt += C[2, k] * R[2, j]
-        v_d = DES[0, i]
-        w_d = DES[1, i]
-        s = TRIG[0, i]
-        c = TRIG[1, i]
+        sx += G[0, 0, i] * E[0, i + o0]
+        sy += G[0, 1, i] * E[1, i + o0]
+        st += G[0, 2, i] * E[2, i + o0]
+        sx += G[1, 0, i] * E[0, i + o1]
+        sy += G[1, 1, i] * E[1, i + o1]
+        st += G[1, 2, i] * E[2, i + o1]
+        sx += G[2, 0, i] * E[0, i + o2]
+        sy += G[2, 1, i] * E[1, i + o2]
+        st += G[2, 2, i] * E[2, i + o2]
+        SB[0, k] = sx
+        SB[1, k] = sy
+        SB[2, k] = st
         if dynamic:
-            src = Z0 if stage == 0 else ZS
-            v = src[3, i]
-            w = src[4, i]
-            _, _, force, torque = arith.dynamic_formation_law(
-                v_d, w_d, DES[2, i], DES[3, i], sx, sy, st, rx, ry, rt, E[0, i], v, w,
-                dyn[0, i], dyn[1, i], dyn[2, i], mass[i], inertia[i])
-            d0 = v * c
-            d1 = v * s
-            d2 = w
-            d3 = force / mass[i]
-            d4 = torque / inertia[i]
-            if hold:
-                HELD[0, i] = force
-                HELD[1, i] = torque
+            rx = 0.0
+            ry = 0.0
+            rt = 0.0
+            rx += G[0, 0, i] * R[0, i + o0]
+            ry += G[0, 1, i] * R[1, i + o0]
+            rt += G[0, 2, i] * R[2, i + o0]
+            rx += G[1, 0, i] * R[0, i + o1]
+            ry += G[1, 1, i] * R[1, i + o1]
+            rt += G[1, 2, i] * R[2, i + o1]
+            rx += G[2, 0, i] * R[0, i + o2]
+            ry += G[2, 1, i] * R[1, i + o2]
+            rt += G[2, 2, i] * R[2, i + o2]
+            SB[3, k] = rx
+            SB[4, k] = ry
+            SB[5, k] = rt
+
+
+@njit_inline
+def _sums_stencil5(
+    lo: int, hi: int, dynamic: bool, o: np.ndarray, G: np.ndarray, E: np.ndarray, R: np.ndarray, SB: np.ndarray,
+) -> None:
+    """:func:`_sums_stencil3` for a stencil of 5 offsets (a grid's interior rows; a ring with two
+    neighbours on each side)."""
+    o0 = o[0]
+    o1 = o[1]
+    o2 = o[2]
+    o3 = o[3]
+    o4 = o[4]
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        k = i - np.uint64(lo)
+        sx = 0.0
+        sy = 0.0
+        st = 0.0
+        sx += G[0, 0, i] * E[0, i + o0]
+        sy += G[0, 1, i] * E[1, i + o0]
+        st += G[0, 2, i] * E[2, i + o0]
+        sx += G[1, 0, i] * E[0, i + o1]
+        sy += G[1, 1, i] * E[1, i + o1]
+        st += G[1, 2, i] * E[2, i + o1]
+        sx += G[2, 0, i] * E[0, i + o2]
+        sy += G[2, 1, i] * E[1, i + o2]
+        st += G[2, 2, i] * E[2, i + o2]
+        sx += G[3, 0, i] * E[0, i + o3]
+        sy += G[3, 1, i] * E[1, i + o3]
+        st += G[3, 2, i] * E[2, i + o3]
+        sx += G[4, 0, i] * E[0, i + o4]
+        sy += G[4, 1, i] * E[1, i + o4]
+        st += G[4, 2, i] * E[2, i + o4]
+        SB[0, k] = sx
+        SB[1, k] = sy
+        SB[2, k] = st
+        if dynamic:
+            rx = 0.0
+            ry = 0.0
+            rt = 0.0
+            rx += G[0, 0, i] * R[0, i + o0]
+            ry += G[0, 1, i] * R[1, i + o0]
+            rt += G[0, 2, i] * R[2, i + o0]
+            rx += G[1, 0, i] * R[0, i + o1]
+            ry += G[1, 1, i] * R[1, i + o1]
+            rt += G[1, 2, i] * R[2, i + o1]
+            rx += G[2, 0, i] * R[0, i + o2]
+            ry += G[2, 1, i] * R[1, i + o2]
+            rt += G[2, 2, i] * R[2, i + o2]
+            rx += G[3, 0, i] * R[0, i + o3]
+            ry += G[3, 1, i] * R[1, i + o3]
+            rt += G[3, 2, i] * R[2, i + o3]
+            rx += G[4, 0, i] * R[0, i + o4]
+            ry += G[4, 1, i] * R[1, i + o4]
+            rt += G[4, 2, i] * R[2, i + o4]
+            SB[3, k] = rx
+            SB[4, k] = ry
+            SB[5, k] = rt
+
+
+@njit_inline
+def law_update_rows(
+    lo: int, hi: int, stage: int, hold: bool, dynamic: bool, h: float,
+    indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray,
+    DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
+    seg: np.ndarray, kind: np.ndarray, o3: np.ndarray, G3: np.ndarray, o5: np.ndarray, G5: np.ndarray,
+    SB: np.ndarray,
+) -> None:
+    """:func:`law_update_block` of robots lo..hi-1, run by runs of rows (:mod:`vsform.engine.stencil`):
+    run r is robots seg[r]..seg[r+1]-1 of kind ``kind[r]``; CSR runs go through :func:`law_update_block`,
+    stencil runs through :func:`_sums_stencil3` / :func:`_sums_stencil5` and :func:`_law_loop` strip by
+    strip (:data:`STRIP` robots). The same operations in the same order for every robot: bit for bit
+    :func:`law_update_block` of lo..hi-1."""
+    half = 0.5 * h
+    sixth = h / 6.0
+    a = half if stage < 2 else h
+    r = np.searchsorted(seg, lo, side="right") - 1
+    n_runs = kind.size
+    while r < n_runs and seg[r] < hi:
+        x = max(seg[r], lo)
+        y = min(seg[r + 1], hi)
+        if kind[r] == ROWS_CSR:
+            law_update_block(x, y, stage, hold, dynamic, h, indptr, indices, C, E, R, DES, TRIG, dyn, mass,
+                             inertia, Z0, ZS, ACC, HELD)
         else:
-            v, w = arith.formation_velocities(v_d, w_d, sx, sy, st)
-            d0 = v * c
-            d1 = v * s
-            d2 = w
-            d3 = 0.0
-            d4 = 0.0
-            if hold:
-                HELD[0, i] = v
-                HELD[1, i] = w
-        if stage == 0:
-            ACC[0, i] = d0
-            ACC[1, i] = d1
-            ACC[2, i] = d2
-            ZS[0, i] = Z0[0, i] + half * d0
-            ZS[1, i] = Z0[1, i] + half * d1
-            ZS[2, i] = Z0[2, i] + half * d2
-            if k_state == 5:
-                ACC[3, i] = d3
-                ACC[4, i] = d4
-                ZS[3, i] = Z0[3, i] + half * d3
-                ZS[4, i] = Z0[4, i] + half * d4
-        elif stage < 3:
-            ACC[0, i] = ACC[0, i] + 2.0 * d0
-            ACC[1, i] = ACC[1, i] + 2.0 * d1
-            ACC[2, i] = ACC[2, i] + 2.0 * d2
-            ZS[0, i] = Z0[0, i] + a * d0
-            ZS[1, i] = Z0[1, i] + a * d1
-            ZS[2, i] = Z0[2, i] + a * d2
-            if k_state == 5:
-                ACC[3, i] = ACC[3, i] + 2.0 * d3
-                ACC[4, i] = ACC[4, i] + 2.0 * d4
-                ZS[3, i] = Z0[3, i] + a * d3
-                ZS[4, i] = Z0[4, i] + a * d4
-        else:
-            Z0[0, i] = Z0[0, i] + sixth * (ACC[0, i] + d0)
-            Z0[1, i] = Z0[1, i] + sixth * (ACC[1, i] + d1)
-            Z0[2, i] = Z0[2, i] + sixth * (ACC[2, i] + d2)
-            if k_state == 5:
-                Z0[3, i] = Z0[3, i] + sixth * (ACC[3, i] + d3)
-                Z0[4, i] = Z0[4, i] + sixth * (ACC[4, i] + d4)
+            while x < y:
+                z = min(x + STRIP, y)
+                if kind[r] == ROWS_STENCIL3:
+                    if dynamic:
+                        _sums_stencil3(x, z, True, o3, G3, E, R, SB)
+                    else:
+                        _sums_stencil3(x, z, False, o3, G3, E, R, SB)
+                elif dynamic:
+                    _sums_stencil5(x, z, True, o5, G5, E, R, SB)
+                else:
+                    _sums_stencil5(x, z, False, o5, G5, E, R, SB)
+                _law_loop_literal(x, z, False, stage, hold, dynamic, a, half, sixth, indptr, indices, C, E, R, SB,
+                                  DES, TRIG, dyn, mass, inertia, Z0, ZS, ACC, HELD)
+                x = z
+        r += 1
 
 
 @njit
@@ -426,12 +665,14 @@ def _law_part(
     DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
     Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray, D: np.ndarray,
     copy_phase: bool, PH: np.ndarray, PH_new: np.ndarray, write_out: bool, out_row: np.ndarray,
+    seg: np.ndarray, kind: np.ndarray, o3: np.ndarray, G3: np.ndarray, o5: np.ndarray, G5: np.ndarray,
+    SB: np.ndarray,
 ) -> None:
-    """The law's pass of robots lo..hi-1 (:func:`law_update_block`, or :func:`held_block` for the stages
+    """The law's pass of robots lo..hi-1 (:func:`law_update_rows`, or :func:`held_block` for the stages
     1-3 of a held law), phi taken over and the output row written where due."""
     if stage == 0 or not hold:
-        law_update_block(lo, hi, stage, hold, dynamic, h, indptr, indices, C, E, R, DES, TRIG, dyn, mass, inertia,
-                         Z0, ZS, ACC, HELD)
+        law_update_rows(lo, hi, stage, hold, dynamic, h, indptr, indices, C, E, R, DES, TRIG, dyn, mass, inertia,
+                        Z0, ZS, ACC, HELD, seg, kind, o3, G3, o5, G5, SB)
     else:
         held_block(lo, hi, stage, h, Z0, ZS, ACC, HELD, dynamic, mass, inertia, D)
     if copy_phase:
@@ -452,7 +693,7 @@ def _member_steps(
     z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray,
     Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, D: np.ndarray, E: np.ndarray, R: np.ndarray,
     E2: np.ndarray, R2: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, HELD: np.ndarray, PH: np.ndarray,
-    PH_new: np.ndarray, BAD: np.ndarray, X: np.ndarray,
+    PH_new: np.ndarray, BAD: np.ndarray, X: np.ndarray, rows: tuple, SB: np.ndarray,
 ) -> None:
     """``n_steps`` RK4 steps of member b (see :func:`rk4_block`), its robots cut into ``n_parts`` contiguous
     parts (``prange``: the parts run on threads when this is compiled parallel, :data:`member_steps_parallel`;
@@ -469,7 +710,12 @@ def _member_steps(
     pass writes its robots' own entries only, the sums read the errors of the finished pass before, and
     nothing is summed across robots; so the result is bit for bit the same for any number of parts and
     threads (and the same as the unfused passes of :func:`errors_stage` then :func:`law_and_update`).
-    The work arrays (K, N) etc. are the caller's."""
+    The work arrays (K, N) etc. are the caller's; ``SB`` (n_parts, 6, :data:`STRIP`) the strips' sums.
+    ``rows``: the runs of rows (:func:`vsform.engine.stencil.row_runs`; :func:`csr_rows` for CSR alone).
+    """
+    seg, kind, o3, G3_all, o5, G5_all = rows
+    G3 = G3_all[b]
+    G5 = G5_all[b]
     n = z.shape[1]
     k_state = z.shape[2]
     t0 = step0 * h
@@ -521,11 +767,13 @@ def _member_steps(
             P = place[g, ts if place_varies else 0]
             sg = sig[g, ts if next_errors else 0]
             src = ZS if nxt > 0 else Z0
+            write_now = stage == 3 and write_out
             for p in prange(n_parts):
                 lo = (p * n) // n_parts
                 hi = ((p + 1) * n) // n_parts
                 _law_part(lo, hi, stage, hold, dynamic, h, indptr, indices, C, Ec, Rc, DES, TRIG, dyn_b, mass_b,
-                          inertia_b, Z0, ZS, ACC, HELD, D, copy_phase, PH, PH_new, stage == 3 and write_out, out_row)
+                          inertia_b, Z0, ZS, ACC, HELD, D, copy_phase, PH, PH_new, write_now, out_row,
+                          seg, kind, o3, G3, o5, G5, SB[p])
                 if next_errors:
                     BAD[p] = _errors_part(lo, hi, sg, P, not place_varies, src, dynamic, PH, PH_new, DES, TRIG, En, Rn,
                                           min_speed, X, reuse)
@@ -569,12 +817,20 @@ member_steps = njit(_member_steps)
 member_steps_parallel = njit_parallel(twin(_member_steps, "_parallel"))
 
 
+def csr_rows(n_members: int, n_robots: int) -> tuple:
+    """The ``rows`` argument of the kernels for CSR rows alone: one run of every robot (see
+    :func:`vsform.engine.stencil.row_runs` for runs of stencil rows)."""
+    return (np.array([0, n_robots], dtype=np.int64), np.array([ROWS_CSR], dtype=np.int64),
+            np.zeros(3, dtype=np.uint64), np.zeros((n_members, 3, 3, 0)), np.zeros(5, dtype=np.uint64),
+            np.zeros((n_members, 5, 3, 0)))
+
+
 @njit_inline
 def _work(k_state: int, n: int, n_parts: int) -> tuple:
     return (np.empty((k_state, n)), np.empty((k_state, n)), np.empty((k_state, n)), np.empty((k_state, n)),
             np.empty((3, n)), np.zeros((3, n)), np.empty((3, n)), np.zeros((3, n)), np.empty((4, n)),
             np.empty((2, n)), np.empty((2, n)), np.empty(n), np.empty(n), np.empty(n_parts, dtype=np.int64),
-            np.empty((3, n)))
+            np.empty((3, n)), np.zeros((n_parts, 6, STRIP)))
 
 
 @njit
@@ -584,7 +840,7 @@ def rk4_block(
     indptr: np.ndarray, indices: np.ndarray, coupling: np.ndarray,
     dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
     dynamic: bool, hold: bool, min_speed: float,
-    z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray,
+    z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray, rows: tuple,
 ) -> None:
     """Advance every member of an ensemble by ``n_steps`` classical RK4 steps of size ``h``, one thread.
 
@@ -595,13 +851,13 @@ def rk4_block(
     status_info[b] = (time, robot).
     """
     n_members, n, k_state = z.shape
-    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X = _work(k_state, n, 1)
+    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X, SB = _work(k_state, n, 1)
     for b in range(n_members):
         if status[b] != 0:
             continue
         member_steps(1, b, n_steps, step0, h, every, out_base, sig, place, place_varies, form_of, indptr, indices,
                      coupling, dyn, mass, inertia, dynamic, hold, min_speed, z, phi, out, status, status_info,
-                     Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X)
+                     Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X, rows, SB)
 
 
 @njit
@@ -611,18 +867,19 @@ def rk4_block_robots(
     indptr: np.ndarray, indices: np.ndarray, coupling: np.ndarray,
     dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
     dynamic: bool, hold: bool, min_speed: float,
-    z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray,
+    z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray, rows: tuple,
 ) -> None:
     """:func:`rk4_block` with each member's robots split into ``n_parts`` parts run on the threads
     (big formations; members one after the other). Bit for bit :func:`rk4_block`."""
     n_members, n, k_state = z.shape
-    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X = _work(k_state, n, n_parts)
+    Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X, SB = _work(k_state, n, n_parts)
     for b in range(n_members):
         if status[b] != 0:
             continue
         member_steps_parallel(n_parts, b, n_steps, step0, h, every, out_base, sig, place, place_varies, form_of,
                               indptr, indices, coupling, dyn, mass, inertia, dynamic, hold, min_speed, z, phi, out,
-                              status, status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X)
+                              status, status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X,
+                              rows, SB)
 
 
 @njit_parallel
@@ -632,17 +889,17 @@ def rk4_block_members(
     indptr: np.ndarray, indices: np.ndarray, coupling: np.ndarray,
     dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
     dynamic: bool, hold: bool, min_speed: float,
-    z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray,
+    z: np.ndarray, phi: np.ndarray, out: np.ndarray, status: np.ndarray, status_info: np.ndarray, rows: tuple,
 ) -> None:
     """:func:`rk4_block` with the members split into ``n_parts`` contiguous parts run on the threads
     (ensembles; each member on one thread, with work arrays of its part's own). Members do not
     interact, so this is bit for bit :func:`rk4_block`."""
     n_members, n, k_state = z.shape
     for p in prange(n_parts):
-        Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X = _work(k_state, n, 1)
+        Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X, SB = _work(k_state, n, 1)
         for b in range((p * n_members) // n_parts, ((p + 1) * n_members) // n_parts):
             if status[b] != 0:
                 continue
             member_steps(1, b, n_steps, step0, h, every, out_base, sig, place, place_varies, form_of, indptr,
                          indices, coupling, dyn, mass, inertia, dynamic, hold, min_speed, z, phi, out, status,
-                         status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X)
+                         status_info, Z0, ZS, ACC, D, E, R, E2, R2, DES, TRIG, HELD, PH, PH_new, BAD, X, rows, SB)

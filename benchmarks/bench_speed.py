@@ -6,7 +6,9 @@
                                                 # ensemble_threads_robot_steps_per_s {threads: rate},
                                                 # ensemble_layout_robot_steps_per_s and
                                                 # ensemble_layout_cpu_ns_per_robot_step
-                                                # {members|robots: {stage|hold: value}})
+                                                # {members|robots: {stage|hold: value}},
+                                                # compiled_csr_robot_steps_per_s {"N graph": rate},
+                                                # compiled_dynamic_robot_steps_per_s {N: rate})
     python benchmarks/bench_speed.py --quick    # shorter measurements, no 1e-12 reference solutions
     python benchmarks/bench_speed.py --json-out FILE   # the table, and the same run's JSON object in FILE
 
@@ -21,7 +23,9 @@ float64. Columns:
 * compiled -- the engine's numba path (:mod:`vsform.engine.kernels`), one thread, compilation excluded;
   ensembles of small formations run with the inner loop across members by default
   (:mod:`vsform.engine.member_blocks`); two more rows measure both layouts against each other in
-  alternating rounds (``EngineOptions(inner_loop="members" | "robots")``);
+  alternating rounds (``EngineOptions(inner_loop="members" | "robots")``); rings and grids run their
+  stencil rows without gathers (:mod:`vsform.engine.stencil`), and rows marked "CSR loop" run the same
+  formation with ``EngineOptions(coupling_rows="csr")`` for comparison;
 * threads -- the compiled engine on 1..all of numba's threads (``EngineOptions(threads=...)``) at
   N = 10^4, 10^5, 10^6 (ring) and for the ensemble, alternating rounds, wall time and CPU time;
 * peak memory -- the rise of the process's peak resident memory (VmHWM, reset once the compiled code
@@ -70,12 +74,12 @@ SIZES = (3, 100, 10_000, 100_000)
 STEP = 0.01
 
 
-def formation(n: int, topology: str = "ring") -> Ensemble:
+def formation(n: int, topology: str = "ring", law: str = "kinematic") -> Ensemble:
     """The benchmark formation of N robots (N = 3: the paper's triangle)."""
     if n == 3:
-        sc = paper.section4("kinematic", "connected")
+        sc = paper.section4(law, "connected")
         return Ensemble.from_scenarios([sc.model_copy(update={"perturbations": []})])
-    return large_formation(n, topology, duration=1.0, output_step=1.0)
+    return large_formation(n, topology, law=law, duration=1.0, output_step=1.0)
 
 
 def with_duration(ens: Ensemble, n_steps: int) -> Ensemble:
@@ -174,10 +178,10 @@ def textbook_rk4(ens: Ensemble, n_steps: int) -> Callable[[], list[list[float]]]
 
 
 def engine_rate(ens: Ensemble, n_steps: int, backend: str, mode: str = "stage", repeat: int = 3,
-                threads: int = 1, inner_loop: str = "auto") -> float:
+                threads: int = 1, inner_loop: str = "auto", coupling_rows: str = "auto") -> float:
     e = with_duration(ens, n_steps)
     opt = EngineOptions(step=STEP, backend=backend, law_evaluation=mode, threads=threads,  # type: ignore[arg-type]
-                        inner_loop=inner_loop)  # type: ignore[arg-type]
+                        inner_loop=inner_loop, coupling_rows=coupling_rows)  # type: ignore[arg-type]
     run_ensemble(with_duration(ens, 1), opt)  # compile / warm up
     return best_rate(lambda: run_ensemble(e, opt), n_steps * e.n_robots * e.n_members, repeat)
 
@@ -415,12 +419,29 @@ def main() -> None:
         result["peak_memory_bytes"][key] = mem
         rows.append((f"{n}", "path (paper)" if n == 3 else "ring", text, nump, comp, hold, mem))
     if compiled_backend:
+        result["compiled_csr_robot_steps_per_s"] = {}
         for n in (10_000, 100_000):
-            for topo in ("grid", "random_geometric"):
+            for topo in ("ring", "grid", "random_geometric"):
                 ens = formation(n, topo)
                 s_c = steps[n][2]
-                rows.append((f"{n}", topo, None, None, engine_rate(ens, s_c, compiled_backend),
-                             engine_rate(ens, s_c, compiled_backend, "hold"), None))
+                if topo != "random_geometric":  # the same formation through the CSR loop alone
+                    csr = engine_rate(ens, s_c, compiled_backend, coupling_rows="csr")
+                    rows.append((f"{n}", f"{topo}, CSR loop (coupling_rows='csr')", None, None, csr,
+                                 engine_rate(ens, s_c, compiled_backend, "hold", coupling_rows="csr"), None))
+                    result["compiled_csr_robot_steps_per_s"][f"{n} {topo}"] = csr
+                if topo != "ring":
+                    rows.append((f"{n}", topo, None, None, engine_rate(ens, s_c, compiled_backend),
+                                 engine_rate(ens, s_c, compiled_backend, "hold"), None))
+    if compiled_backend:  # the dynamic law (36) with the model (29), N = 10^4 ring
+        ens = formation(10_000, law="dynamic")
+        s_c = steps[10_000][2] // 2
+        dyn = engine_rate(ens, s_c, compiled_backend)
+        dyn_hold = engine_rate(ens, s_c, compiled_backend, "hold")
+        rows.append(("10000", "ring, dynamic law (36)", None, None, dyn, dyn_hold, None))
+        rows.append(("10000", "ring, dynamic law (36), CSR loop", None, None,
+                     engine_rate(ens, s_c, compiled_backend, coupling_rows="csr"),
+                     engine_rate(ens, s_c, compiled_backend, "hold", coupling_rows="csr"), None))
+        result["compiled_dynamic_robot_steps_per_s"] = {"10000": dyn}
     b = 10_000
     ens_b = ensemble_of_triangles(b)
     n_b = max(20, int(300 * q))

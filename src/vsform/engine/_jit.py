@@ -46,6 +46,24 @@ except ImportError:  # pragma: no cover
     prange = range
     HAVE_NUMBA = False
 
+#: LLVM's limits on the runtime alias checks its loop vectoriser may emit (``-runtime-memory-check-threshold``,
+#: default 8, and ``-vectorize-memory-check-threshold``, default 128). numba does not mark array arguments
+#: as not aliasing, so a loop that writes several arrays and reads a dozen needs a check per pair of
+#: them; over the limits LLVM leaves it scalar ("too many memory checks needed"). The dynamic law's
+#: errors and law passes are such loops: with the limits raised they vectorise, and the dynamic law (36)
+#: at every stage went from 221 to 110 ns per robot-step at 10^4 robots (docs/performance.md). The
+#: checks run once per loop, before it; where they find arrays that overlap, the scalar loop runs, so
+#: the results are the same either way (and bit for bit the same: vectorising changes no operation).
+#: The options are LLVM's, global to the process: numba code compiled after vsform's engine is imported
+#: gets the same limits, which only lets more of its loops vectorise.
+LLVM_MEMORY_CHECKS = 1024
+
+if _numba is not None:  # pragma: no cover - depends on the environment
+    import llvmlite.binding as _llvm
+
+    _llvm.set_option("", f"-runtime-memory-check-threshold={LLVM_MEMORY_CHECKS}")
+    _llvm.set_option("", f"-vectorize-memory-check-threshold={LLVM_MEMORY_CHECKS}")
+
 _registered: set[int] = set()  # ids of the functions given to jitable (numba registers each once)
 
 

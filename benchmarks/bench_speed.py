@@ -199,9 +199,9 @@ def thread_scaling(quick: bool) -> tuple[dict, dict, dict]:
         return r.ru_utime + r.ru_stime
 
     most = max_threads()
-    # About 6e6 robot-steps per run (3e6 quick), 0.2-0.8 s on one thread: a run of a few hundredths of
-    # a second measures the start of the threads more than their work.
-    q = 0.5 if quick else 1.0
+    # About 6e6 robot-steps per run, quick or not (0.2-0.8 s on one thread): a shorter run measures the
+    # start of the threads and the set-up more than their work (3e6 gave 1.76x at 10^5 where 6e6 gave 1.93x).
+    q = 1.0
     cases = {str(n): (large_formation(n, "ring", duration=1.0, output_step=1.0), max(2, int(s * q)))
              for n, s in ((10_000, 600), (100_000, 60), (1_000_000, 6))}
     cases["ensemble"] = (ensemble_of_triangles(10_000), int(200 * q))

@@ -196,24 +196,6 @@ def errors_stage(
 
 
 @njit
-def coupled(indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, S: np.ndarray) -> None:
-    """Coupled sums S = (C^x E_x, C^y E_y, C^theta E_theta), the rows of (18)-(20) times the errors."""
-    n = E.shape[1]
-    for i in range(n):
-        sx = 0.0
-        sy = 0.0
-        st = 0.0
-        for k in range(indptr[i], indptr[i + 1]):
-            j = indices[k]
-            sx += C[0, k] * E[0, j]
-            sy += C[1, k] * E[1, j]
-            st += C[2, k] * E[2, j]
-        S[0, i] = sx
-        S[1, i] = sy
-        S[2, i] = st
-
-
-@njit
 def kinematic_law(DES: np.ndarray, S: np.ndarray, TRIG: np.ndarray, D: np.ndarray, HELD: np.ndarray) -> None:
     """Law (16) (:func:`vsform.core.arith.formation_velocities`) with the model (10)."""
     n = D.shape[1]
@@ -288,182 +270,126 @@ def held_block(
                 Z0[k, i] = Z0[k, i] + (h / 6.0) * (ACC[k, i] + D[k, i])
 
 
-@njit_inline
-def _law_tail(
-    i: int, stage: int, hold: bool, dynamic: bool, a: float, half: float, sixth: float,
-    sx: float, sy: float, st: float, rx: float, ry: float, rt: float,
-    E: np.ndarray, DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
-    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
-) -> None:
-    """Robot i's law (16) or (36) from its coupled sums (sx, sy, st of (18)-(20) times the errors; rx, ry,
-    rt of the same rows times the rates (33), dynamic only), the model (10) or (29), and RK4 stage
-    ``stage``'s update (``a``: the stage's step to the next stage state, h/2 or h). The body of
-    :func:`_law_loop` (sums over CSR rows, or read from a stencil strip's stored sums): called with literal
-    flags there, so that the branches fold and the loop vectorises."""
-    v_d = DES[0, i]
-    w_d = DES[1, i]
-    s = TRIG[0, i]
-    c = TRIG[1, i]
-    if dynamic:
-        src = Z0 if stage == 0 else ZS
-        v = src[3, i]
-        w = src[4, i]
-        _, _, force, torque = arith.dynamic_formation_law(
-            v_d, w_d, DES[2, i], DES[3, i], sx, sy, st, rx, ry, rt, E[0, i], v, w,
-            dyn[0, i], dyn[1, i], dyn[2, i], mass[i], inertia[i])
-        d0 = v * c
-        d1 = v * s
-        d2 = w
-        d3 = force / mass[i]
-        d4 = torque / inertia[i]
-        if hold:
-            HELD[0, i] = force
-            HELD[1, i] = torque
-    else:
-        v, w = arith.formation_velocities(v_d, w_d, sx, sy, st)
-        d0 = v * c
-        d1 = v * s
-        d2 = w
-        d3 = 0.0
-        d4 = 0.0
-        if hold:
-            HELD[0, i] = v
-            HELD[1, i] = w
-    if stage == 0:
-        ACC[0, i] = d0
-        ACC[1, i] = d1
-        ACC[2, i] = d2
-        ZS[0, i] = Z0[0, i] + half * d0
-        ZS[1, i] = Z0[1, i] + half * d1
-        ZS[2, i] = Z0[2, i] + half * d2
-        if dynamic:
-            ACC[3, i] = d3
-            ACC[4, i] = d4
-            ZS[3, i] = Z0[3, i] + half * d3
-            ZS[4, i] = Z0[4, i] + half * d4
-    elif stage < 3:
-        ACC[0, i] = ACC[0, i] + 2.0 * d0
-        ACC[1, i] = ACC[1, i] + 2.0 * d1
-        ACC[2, i] = ACC[2, i] + 2.0 * d2
-        ZS[0, i] = Z0[0, i] + a * d0
-        ZS[1, i] = Z0[1, i] + a * d1
-        ZS[2, i] = Z0[2, i] + a * d2
-        if dynamic:
-            ACC[3, i] = ACC[3, i] + 2.0 * d3
-            ACC[4, i] = ACC[4, i] + 2.0 * d4
-            ZS[3, i] = Z0[3, i] + a * d3
-            ZS[4, i] = Z0[4, i] + a * d4
-    else:
-        Z0[0, i] = Z0[0, i] + sixth * (ACC[0, i] + d0)
-        Z0[1, i] = Z0[1, i] + sixth * (ACC[1, i] + d1)
-        Z0[2, i] = Z0[2, i] + sixth * (ACC[2, i] + d2)
-        if dynamic:
-            Z0[3, i] = Z0[3, i] + sixth * (ACC[3, i] + d3)
-            Z0[4, i] = Z0[4, i] + sixth * (ACC[4, i] + d4)
+#: Robots per strip of the law's pass: a strip's coupled sums, derivatives and inputs to hold are
+#: stored in a buffer of 13 x STRIP floats (in L1) between the loops of the pass, so that each loop
+#: is short and, but for the CSR gathers, vectorises.
+STRIP = 256
+
+#: Rows of a strip buffer: the sums sx, sy, st, rx, ry, rt (0-5), the derivatives d0..d4 of the model
+#: (6-10), the law's outputs to hold (v, omega or F, tau) (11-12).
+_SUMS, _DERIV, _OUT = 0, 6, 11
 
 
 @njit_inline
-def _law_loop(
-    lo: int, hi: int, from_csr: bool, stage: int, hold: bool, dynamic: bool, a: float, half: float, sixth: float,
-    indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray, SB: np.ndarray,
-    DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
-    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
+def _sums_csr(
+    lo: int, hi: int, dynamic: bool, indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray,
+    R: np.ndarray, SB: np.ndarray,
 ) -> None:
-    """:func:`_law_tail` of robots lo..hi-1, their coupled sums over their CSR rows (``from_csr``: sx = 0.0,
-    then sx += C^x[i, j] xe_j in the row's order, likewise y, theta and, dynamic, the rates) or read from
-    the strip's stored sums ``SB`` (6, :data:`STRIP`; robot lo in column 0). Called with literal flags
-    (:func:`_law_loop_literal`): a loop with branches in its body does not vectorise, and the branches
-    of a loop over runtime flags cost the CSR loop 5x (measured: 55 against 10 ns per robot)."""
+    """Coupled sums of robots lo..hi-1 over their CSR rows of (18)-(20) into the strip buffer: sx = 0.0,
+    then sx += C^x[i, j] xe_j in the row's order (likewise y, theta; dynamic: the rates (33) too).
+    Scalar: the neighbours are gathers through ``indices``."""
     for i in range(np.uint64(lo), np.uint64(hi)):
-        if from_csr:
-            sx = 0.0
-            sy = 0.0
-            st = 0.0
-            rx = 0.0
-            ry = 0.0
-            rt = 0.0
-            for k in range(indptr[i], indptr[i + np.uint64(1)]):
-                j = indices[k]
-                sx += C[0, k] * E[0, j]
-                sy += C[1, k] * E[1, j]
-                st += C[2, k] * E[2, j]
-                if dynamic:
-                    rx += C[0, k] * R[0, j]
-                    ry += C[1, k] * R[1, j]
-                    rt += C[2, k] * R[2, j]
-        else:
-            q = i - np.uint64(lo)
-            sx = SB[0, q]
-            sy = SB[1, q]
-            st = SB[2, q]
-            rx = SB[3, q]
-            ry = SB[4, q]
-            rt = SB[5, q]
-        _law_tail(i, stage, hold, dynamic, a, half, sixth, sx, sy, st, rx, ry, rt, E, DES, TRIG, dyn, mass,
-                  inertia, Z0, ZS, ACC, HELD)
+        q = i - np.uint64(lo)
+        sx = 0.0
+        sy = 0.0
+        st = 0.0
+        rx = 0.0
+        ry = 0.0
+        rt = 0.0
+        for k in range(indptr[i], indptr[i + np.uint64(1)]):
+            j = indices[k]
+            sx += C[0, k] * E[0, j]
+            sy += C[1, k] * E[1, j]
+            st += C[2, k] * E[2, j]
+            if dynamic:
+                rx += C[0, k] * R[0, j]
+                ry += C[1, k] * R[1, j]
+                rt += C[2, k] * R[2, j]
+        SB[0, q] = sx
+        SB[1, q] = sy
+        SB[2, q] = st
+        if dynamic:
+            SB[3, q] = rx
+            SB[4, q] = ry
+            SB[5, q] = rt
+
+
+@njit
+def coupled(indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, S: np.ndarray) -> None:
+    """Coupled sums S = (C^x E_x, C^y E_y, C^theta E_theta), the rows of (18)-(20) times the errors
+    (:func:`_sums_csr` of every robot)."""
+    _sums_csr(0, E.shape[1], False, indptr, indices, C, E, E, S)
 
 
 @njit_inline
-def _law_loop_literal(
-    lo: int, hi: int, from_csr: bool, stage: int, hold: bool, dynamic: bool, a: float, half: float, sixth: float,
-    indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray, SB: np.ndarray,
-    DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
-    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
+def _law_strip(
+    lo: int, hi: int, dynamic: bool, src: np.ndarray, E: np.ndarray, DES: np.ndarray, TRIG: np.ndarray,
+    dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray, SB: np.ndarray,
 ) -> None:
-    """:func:`_law_loop` with ``stage``, ``hold`` and ``dynamic`` made literal: one copy of the loop per
-    case (the law runs with ``hold`` at stage 0 only; stages 1 and 2 differ in ``a`` alone).
-    ``from_csr`` is literal at every call of this function."""
-    if dynamic:
-        if stage == 0:
-            if hold:
-                _law_loop(lo, hi, from_csr, 0, True, True, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
-                          dyn, mass, inertia, Z0, ZS, ACC, HELD)
-            else:
-                _law_loop(lo, hi, from_csr, 0, False, True, a, half, sixth, indptr, indices, C, E, R, SB, DES,
-                          TRIG, dyn, mass, inertia, Z0, ZS, ACC, HELD)
-        elif stage < 3:
-            _law_loop(lo, hi, from_csr, 1, False, True, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
-                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
+    """The law (16) or (36) with (30), (31), and the model (10) or (29), of robots lo..hi-1 from their
+    stored sums: the derivatives d0..d4 and the law's outputs into the strip buffer. ``src`` is the
+    stage's state (v, omega of (29) for the dynamic law); ``dynamic`` literal at each call (a branch-free
+    loop, vectorised)."""
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        q = i - np.uint64(lo)
+        v_d = DES[0, i]
+        w_d = DES[1, i]
+        s = TRIG[0, i]
+        c = TRIG[1, i]
+        if dynamic:
+            v = src[3, i]
+            w = src[4, i]
+            _, _, force, torque = arith.dynamic_formation_law(
+                v_d, w_d, DES[2, i], DES[3, i], SB[0, q], SB[1, q], SB[2, q], SB[3, q], SB[4, q], SB[5, q],
+                E[0, i], v, w, dyn[0, i], dyn[1, i], dyn[2, i], mass[i], inertia[i])
+            SB[6, q] = v * c
+            SB[7, q] = v * s
+            SB[8, q] = w
+            SB[9, q] = force / mass[i]
+            SB[10, q] = torque / inertia[i]
+            SB[11, q] = force
+            SB[12, q] = torque
         else:
-            _law_loop(lo, hi, from_csr, 3, False, True, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
-                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
-    elif stage == 0:
-        if hold:
-            _law_loop(lo, hi, from_csr, 0, True, False, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
-                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
-        else:
-            _law_loop(lo, hi, from_csr, 0, False, False, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
-                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
-    elif stage < 3:
-        _law_loop(lo, hi, from_csr, 1, False, False, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
-                  dyn, mass, inertia, Z0, ZS, ACC, HELD)
-    else:
-        _law_loop(lo, hi, from_csr, 3, False, False, a, half, sixth, indptr, indices, C, E, R, SB, DES, TRIG,
-                  dyn, mass, inertia, Z0, ZS, ACC, HELD)
+            v, w = arith.formation_velocities(v_d, w_d, SB[0, q], SB[1, q], SB[2, q])
+            SB[6, q] = v * c
+            SB[7, q] = v * s
+            SB[8, q] = w
+            SB[11, q] = v
+            SB[12, q] = w
 
 
 @njit_inline
-def law_update_block(
-    lo: int, hi: int, stage: int, hold: bool, dynamic: bool, h: float,
-    indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray,
-    DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+def _update_strip(
+    lo: int, hi: int, stage: int, hold: bool, k_state: int, h: float, SB: np.ndarray,
     Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
 ) -> None:
-    """One pass per robot of lo..hi-1: coupled sums over its CSR rows of (18)-(20), the law (16) or (36) with the
-    model (10) or (29), and RK4 stage ``stage``'s update -- fused, so that the sums and derivatives never
-    go to memory (:func:`_law_loop`, :func:`_law_tail`).
-
-    Same calls as :func:`coupled`, :func:`kinematic_law` / :func:`dynamic_law` and the stage update
-    of :func:`rk4_block` (and of the numpy path). ``ZS`` holds this stage's state on entry (stages 1-3)
-    and the next stage's state on exit; only robot i's own entries are read before they are written.
-    The loop stays scalar (the gathers through ``indices``); rows that form a stencil run without them
-    (:func:`law_update_rows`).
-    """
+    """RK4 stage ``stage``'s update of robots lo..hi-1 from their stored derivatives (one loop per state
+    component, as :func:`held_block`), and with ``hold`` the law's outputs kept for the step."""
     half = 0.5 * h
     sixth = h / 6.0
     a = half if stage < 2 else h
-    _law_loop_literal(lo, hi, True, stage, hold, dynamic, a, half, sixth, indptr, indices, C, E, R, E, DES, TRIG,
-                      dyn, mass, inertia, Z0, ZS, ACC, HELD)
+    if hold:
+        for i in range(np.uint64(lo), np.uint64(hi)):
+            q = i - np.uint64(lo)
+            HELD[0, i] = SB[11, q]
+            HELD[1, i] = SB[12, q]
+    if stage == 0:
+        for k in range(k_state):
+            for i in range(np.uint64(lo), np.uint64(hi)):
+                d = SB[6 + k, i - np.uint64(lo)]
+                ACC[k, i] = d
+                ZS[k, i] = Z0[k, i] + half * d
+    elif stage < 3:
+        for k in range(k_state):
+            for i in range(np.uint64(lo), np.uint64(hi)):
+                d = SB[6 + k, i - np.uint64(lo)]
+                ACC[k, i] = ACC[k, i] + 2.0 * d
+                ZS[k, i] = Z0[k, i] + a * d
+    else:
+        for k in range(k_state):
+            for i in range(np.uint64(lo), np.uint64(hi)):
+                d = SB[6 + k, i - np.uint64(lo)]
+                Z0[k, i] = Z0[k, i] + sixth * (ACC[k, i] + d)
 
 
 #: Kinds of a run of rows (:mod:`vsform.engine.stencil`): CSR rows, or rows whose entries are the
@@ -471,11 +397,6 @@ def law_update_block(
 ROWS_CSR = 0
 ROWS_STENCIL3 = 1
 ROWS_STENCIL5 = 2
-
-#: Robots per strip of a stencil run: the sums of a strip are stored (6 x STRIP floats, in L1) and read
-#: back by the law's loop, so that both loops vectorise.
-STRIP = 256
-
 
 @njit_inline
 def _sums_stencil3(
@@ -590,38 +511,61 @@ def law_update_rows(
     seg: np.ndarray, kind: np.ndarray, o3: np.ndarray, G3: np.ndarray, o5: np.ndarray, G5: np.ndarray,
     SB: np.ndarray,
 ) -> None:
-    """:func:`law_update_block` of robots lo..hi-1, run by runs of rows (:mod:`vsform.engine.stencil`):
-    run r is robots seg[r]..seg[r+1]-1 of kind ``kind[r]``; CSR runs go through :func:`law_update_block`,
-    stencil runs through :func:`_sums_stencil3` / :func:`_sums_stencil5` and :func:`_law_loop` strip by
-    strip (:data:`STRIP` robots). The same operations in the same order for every robot: bit for bit
-    :func:`law_update_block` of lo..hi-1."""
-    half = 0.5 * h
-    sixth = h / 6.0
-    a = half if stage < 2 else h
+    """The law's pass of robots lo..hi-1: the coupled sums over their rows of (18)-(20), the law (16) or
+    (36) with the model (10) or (29), and RK4 stage ``stage``'s update, strip by strip (:data:`STRIP`
+    robots, the buffer ``SB`` (13, STRIP)): :func:`_sums_csr` or, for a run of stencil rows
+    (:mod:`vsform.engine.stencil`; run r is robots seg[r]..seg[r+1]-1 of kind ``kind[r]``),
+    :func:`_sums_stencil3` / :func:`_sums_stencil5`; then :func:`_law_strip` and :func:`_update_strip`.
+
+    Same operations as :func:`coupled`, :func:`kinematic_law` / :func:`dynamic_law` and the stage update
+    of :func:`rk4_block` (and of the numpy path), in the same order for every robot, whatever the runs
+    and strips: a float stored and read back is the same float. ``ZS`` holds this stage's state on entry
+    (stages 1-3) and the next stage's state on exit; only robot i's own entries are read before they are
+    written."""
+    src = Z0 if stage == 0 else ZS
+    k_state = Z0.shape[0]
     r = np.searchsorted(seg, lo, side="right") - 1
     n_runs = kind.size
     while r < n_runs and seg[r] < hi:
         x = max(seg[r], lo)
         y = min(seg[r + 1], hi)
-        if kind[r] == ROWS_CSR:
-            law_update_block(x, y, stage, hold, dynamic, h, indptr, indices, C, E, R, DES, TRIG, dyn, mass,
-                             inertia, Z0, ZS, ACC, HELD)
-        else:
-            while x < y:
-                z = min(x + STRIP, y)
-                if kind[r] == ROWS_STENCIL3:
-                    if dynamic:
-                        _sums_stencil3(x, z, True, o3, G3, E, R, SB)
-                    else:
-                        _sums_stencil3(x, z, False, o3, G3, E, R, SB)
-                elif dynamic:
+        kr = kind[r]
+        while x < y:
+            z = min(x + STRIP, y)
+            if dynamic:
+                if kr == ROWS_STENCIL3:
+                    _sums_stencil3(x, z, True, o3, G3, E, R, SB)
+                elif kr == ROWS_STENCIL5:
                     _sums_stencil5(x, z, True, o5, G5, E, R, SB)
                 else:
+                    _sums_csr(x, z, True, indptr, indices, C, E, R, SB)
+                _law_strip(x, z, True, src, E, DES, TRIG, dyn, mass, inertia, SB)
+            else:
+                if kr == ROWS_STENCIL3:
+                    _sums_stencil3(x, z, False, o3, G3, E, R, SB)
+                elif kr == ROWS_STENCIL5:
                     _sums_stencil5(x, z, False, o5, G5, E, R, SB)
-                _law_loop_literal(x, z, False, stage, hold, dynamic, a, half, sixth, indptr, indices, C, E, R, SB,
-                                  DES, TRIG, dyn, mass, inertia, Z0, ZS, ACC, HELD)
-                x = z
+                else:
+                    _sums_csr(x, z, False, indptr, indices, C, E, R, SB)
+                _law_strip(x, z, False, src, E, DES, TRIG, dyn, mass, inertia, SB)
+            _update_strip(x, z, stage, hold, k_state, h, SB, Z0, ZS, ACC, HELD)
+            x = z
         r += 1
+
+
+@njit_inline
+def law_update_block(
+    lo: int, hi: int, stage: int, hold: bool, dynamic: bool, h: float,
+    indptr: np.ndarray, indices: np.ndarray, C: np.ndarray, E: np.ndarray, R: np.ndarray,
+    DES: np.ndarray, TRIG: np.ndarray, dyn: np.ndarray, mass: np.ndarray, inertia: np.ndarray,
+    Z0: np.ndarray, ZS: np.ndarray, ACC: np.ndarray, HELD: np.ndarray,
+) -> None:
+    """:func:`law_update_rows` of robots lo..hi-1 with every row through the CSR loop (a buffer of its own)."""
+    n = Z0.shape[1]
+    law_update_rows(lo, hi, stage, hold, dynamic, h, indptr, indices, C, E, R, DES, TRIG, dyn, mass, inertia,
+                    Z0, ZS, ACC, HELD, np.array([0, n], dtype=np.int64), np.zeros(1, dtype=np.int64),
+                    np.zeros(3, dtype=np.uint64), np.zeros((3, 3, 0)), np.zeros(5, dtype=np.uint64),
+                    np.zeros((5, 3, 0)), np.zeros((13, STRIP)))
 
 
 @njit
@@ -710,7 +654,7 @@ def _member_steps(
     pass writes its robots' own entries only, the sums read the errors of the finished pass before, and
     nothing is summed across robots; so the result is bit for bit the same for any number of parts and
     threads (and the same as the unfused passes of :func:`errors_stage` then :func:`law_and_update`).
-    The work arrays (K, N) etc. are the caller's; ``SB`` (n_parts, 6, :data:`STRIP`) the strips' sums.
+    The work arrays (K, N) etc. are the caller's; ``SB`` (n_parts, 13, :data:`STRIP`) the strips' buffers.
     ``rows``: the runs of rows (:func:`vsform.engine.stencil.row_runs`; :func:`csr_rows` for CSR alone).
     """
     seg, kind, o3, G3_all, o5, G5_all = rows
@@ -830,7 +774,7 @@ def _work(k_state: int, n: int, n_parts: int) -> tuple:
     return (np.empty((k_state, n)), np.empty((k_state, n)), np.empty((k_state, n)), np.empty((k_state, n)),
             np.empty((3, n)), np.zeros((3, n)), np.empty((3, n)), np.zeros((3, n)), np.empty((4, n)),
             np.empty((2, n)), np.empty((2, n)), np.empty(n), np.empty(n), np.empty(n_parts, dtype=np.int64),
-            np.empty((3, n)), np.zeros((n_parts, 6, STRIP)))
+            np.empty((3, n)), np.zeros((n_parts, 13, STRIP)))
 
 
 @njit

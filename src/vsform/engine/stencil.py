@@ -41,12 +41,12 @@ def _pattern_rows(indptr: np.ndarray, indices: np.ndarray, m: int) -> tuple[np.n
     if rows.size == 0:
         return rows, np.zeros(m, dtype=np.int64)
     offs = indices[indptr[rows][:, None] + np.arange(m)] - rows[:, None]
-    # The most common pattern by a key per row (a sort of N integers; np.unique over rows is 20x slower),
-    # then the rows equal to it entry by entry (a key's collisions cannot make a row match).
-    key = (offs.astype(np.uint64) * (np.uint64(0x9E3779B97F4A7C15) ** np.arange(1, m + 1, dtype=np.uint64))).sum(
-        axis=1, dtype=np.uint64)
-    _, first, counts = np.unique(key, return_index=True, return_counts=True)
-    pattern = offs[first[int(np.argmax(counts))]].astype(np.int64)
+    # The most common pattern among 257 rows spread over them (a stencil worth a loop covers long runs, so
+    # it is common in any spread sample; the sort of every row's pattern took half the set-up at 10^6),
+    # then the rows equal to it entry by entry.
+    sample = offs[np.linspace(0, rows.size - 1, min(rows.size, 257)).astype(np.int64)]
+    patterns, counts = np.unique(sample, axis=0, return_counts=True)
+    pattern = patterns[int(np.argmax(counts))].astype(np.int64)
     return rows[(offs == pattern).all(axis=1)], pattern
 
 
@@ -86,14 +86,16 @@ def row_runs(indptr: np.ndarray, indices: np.ndarray, coupling: np.ndarray, *, m
         return csr_rows(b, n)
     out = []
     for m, k in _KINDS:
-        rows = np.flatnonzero(kind_of == k)
-        if rows.size == 0:
+        runs = np.flatnonzero(kind == k)
+        if runs.size == 0:
             out += [np.zeros(m, dtype=np.uint64), np.zeros((b, m, 3, 0))]
             continue
         g = np.zeros((b, m, 3, n))
-        entries = indptr[rows][:, None] + np.arange(m)  # (rows, m)
-        g[:, :, :, rows] = np.transpose(coupling[:, :, entries], (0, 3, 1, 2))  # (B, 3, rows, m) -> (B, m, 3, rows)
-        out += [offsets[k].view(np.uint64).copy(), np.ascontiguousarray(g)]
+        for r in runs:  # a run's rows are consecutive with m entries each: one slice of the CSR entries
+            lo, hi = int(seg[r]), int(seg[r + 1])
+            block = coupling[:, :, indptr[lo]:indptr[hi]].reshape(b, 3, hi - lo, m)
+            g[:, :, :, lo:hi] = np.transpose(block, (0, 3, 1, 2))  # (B, 3, rows, m) -> (B, m, 3, rows)
+        out += [offsets[k].view(np.uint64).copy(), g]
     return (seg, kind, out[0], out[1], out[2], out[3])
 
 

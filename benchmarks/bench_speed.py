@@ -396,8 +396,10 @@ def main() -> None:
     steps = {  # (textbook, numpy, compiled) steps per measurement
         3: (int(4000 * q), int(600 * q), int(200_000 * q)),
         100: (int(120 * q), int(400 * q), int(20_000 * q)),
-        10_000: (2, max(2, int(20 * q)), int(400 * q)),
-        100_000: (1, max(2, int(6 * q)), int(40 * q)),
+        # the compiled engine at least 3e6 robot-steps per run, quick or not: its set-up (the memory
+        # order, the stencil rows) and a short run's start would otherwise weigh in its rate
+        10_000: (2, max(2, int(20 * q)), max(300, int(400 * q))),
+        100_000: (1, max(2, int(6 * q)), max(30, int(40 * q))),
     }
     compiled_backend = "numba" if HAVE_NUMBA else None
     rows = []

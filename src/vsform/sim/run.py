@@ -128,7 +128,8 @@ class EngineRoute:
         """One line for the console and the result's ``info``."""
         return (f"{self.robots} robots of a generated formation (>= {ENGINE_FROM}) run on the fixed-step engine "
                 f"(vsform.engine: RK4, h = {self.step:g} s, the law at every stage; integrator.method, rtol and "
-                "atol are not used): docs/large-formations.md")
+                "atol are not used; its first use after installing compiles it, about 2 minutes on 2 cores, "
+                "then it is cached): docs/large-formations.md")
 
 
 def engine_route(scenario: Scenario) -> EngineRoute | None:

@@ -399,107 +399,44 @@ ROWS_STENCIL3 = 1
 ROWS_STENCIL5 = 2
 
 @njit_inline
-def _sums_stencil3(
-    lo: int, hi: int, dynamic: bool, o: np.ndarray, G: np.ndarray, E: np.ndarray, R: np.ndarray, SB: np.ndarray,
+def _sums_stencil(
+    lo: int, hi: int, m: int, o: np.ndarray, G: np.ndarray, X: np.ndarray, SB: np.ndarray, row: int,
 ) -> None:
-    """Coupled sums of robots lo..hi-1 whose rows are the stencil of offsets ``o`` (3 of them, uint64:
-    i + o wraps to i - |o| for a negative offset, and an unsigned index is not wrapped by numba), with the
-    entries of C^x, C^y, C^theta in ``G`` (3 entries, 3 matrices, N): the terms of the CSR row in its own
-    order, each added to the sum from 0.0, as :func:`law_update_block` adds them -- the same rounding."""
+    """Coupled sums of robots lo..hi-1 whose rows are the stencil of ``m`` offsets ``o`` (3 or 5, literal
+    at each call; uint64: i + o wraps to i - |o| for a negative offset, and an unsigned index is not
+    wrapped by numba), with the entries of C^x, C^y, C^theta in ``G`` (m entries, 3 matrices, N), times
+    ``X`` (the errors (14) or their rates (33)), into rows row..row+2 of the strip buffer. The terms of the
+    CSR row in its own order, each added to the sum from 0.0, as :func:`_sums_csr` adds them: the same
+    rounding."""
     o0 = o[0]
     o1 = o[1]
     o2 = o[2]
+    o3 = o[3] if m == 5 else o0
+    o4 = o[4] if m == 5 else o0
     for i in range(np.uint64(lo), np.uint64(hi)):
         k = i - np.uint64(lo)
         sx = 0.0
         sy = 0.0
         st = 0.0
-        sx += G[0, 0, i] * E[0, i + o0]
-        sy += G[0, 1, i] * E[1, i + o0]
-        st += G[0, 2, i] * E[2, i + o0]
-        sx += G[1, 0, i] * E[0, i + o1]
-        sy += G[1, 1, i] * E[1, i + o1]
-        st += G[1, 2, i] * E[2, i + o1]
-        sx += G[2, 0, i] * E[0, i + o2]
-        sy += G[2, 1, i] * E[1, i + o2]
-        st += G[2, 2, i] * E[2, i + o2]
-        SB[0, k] = sx
-        SB[1, k] = sy
-        SB[2, k] = st
-        if dynamic:
-            rx = 0.0
-            ry = 0.0
-            rt = 0.0
-            rx += G[0, 0, i] * R[0, i + o0]
-            ry += G[0, 1, i] * R[1, i + o0]
-            rt += G[0, 2, i] * R[2, i + o0]
-            rx += G[1, 0, i] * R[0, i + o1]
-            ry += G[1, 1, i] * R[1, i + o1]
-            rt += G[1, 2, i] * R[2, i + o1]
-            rx += G[2, 0, i] * R[0, i + o2]
-            ry += G[2, 1, i] * R[1, i + o2]
-            rt += G[2, 2, i] * R[2, i + o2]
-            SB[3, k] = rx
-            SB[4, k] = ry
-            SB[5, k] = rt
-
-
-@njit_inline
-def _sums_stencil5(
-    lo: int, hi: int, dynamic: bool, o: np.ndarray, G: np.ndarray, E: np.ndarray, R: np.ndarray, SB: np.ndarray,
-) -> None:
-    """:func:`_sums_stencil3` for a stencil of 5 offsets (a grid's interior rows; a ring with two
-    neighbours on each side)."""
-    o0 = o[0]
-    o1 = o[1]
-    o2 = o[2]
-    o3 = o[3]
-    o4 = o[4]
-    for i in range(np.uint64(lo), np.uint64(hi)):
-        k = i - np.uint64(lo)
-        sx = 0.0
-        sy = 0.0
-        st = 0.0
-        sx += G[0, 0, i] * E[0, i + o0]
-        sy += G[0, 1, i] * E[1, i + o0]
-        st += G[0, 2, i] * E[2, i + o0]
-        sx += G[1, 0, i] * E[0, i + o1]
-        sy += G[1, 1, i] * E[1, i + o1]
-        st += G[1, 2, i] * E[2, i + o1]
-        sx += G[2, 0, i] * E[0, i + o2]
-        sy += G[2, 1, i] * E[1, i + o2]
-        st += G[2, 2, i] * E[2, i + o2]
-        sx += G[3, 0, i] * E[0, i + o3]
-        sy += G[3, 1, i] * E[1, i + o3]
-        st += G[3, 2, i] * E[2, i + o3]
-        sx += G[4, 0, i] * E[0, i + o4]
-        sy += G[4, 1, i] * E[1, i + o4]
-        st += G[4, 2, i] * E[2, i + o4]
-        SB[0, k] = sx
-        SB[1, k] = sy
-        SB[2, k] = st
-        if dynamic:
-            rx = 0.0
-            ry = 0.0
-            rt = 0.0
-            rx += G[0, 0, i] * R[0, i + o0]
-            ry += G[0, 1, i] * R[1, i + o0]
-            rt += G[0, 2, i] * R[2, i + o0]
-            rx += G[1, 0, i] * R[0, i + o1]
-            ry += G[1, 1, i] * R[1, i + o1]
-            rt += G[1, 2, i] * R[2, i + o1]
-            rx += G[2, 0, i] * R[0, i + o2]
-            ry += G[2, 1, i] * R[1, i + o2]
-            rt += G[2, 2, i] * R[2, i + o2]
-            rx += G[3, 0, i] * R[0, i + o3]
-            ry += G[3, 1, i] * R[1, i + o3]
-            rt += G[3, 2, i] * R[2, i + o3]
-            rx += G[4, 0, i] * R[0, i + o4]
-            ry += G[4, 1, i] * R[1, i + o4]
-            rt += G[4, 2, i] * R[2, i + o4]
-            SB[3, k] = rx
-            SB[4, k] = ry
-            SB[5, k] = rt
+        sx += G[0, 0, i] * X[0, i + o0]
+        sy += G[0, 1, i] * X[1, i + o0]
+        st += G[0, 2, i] * X[2, i + o0]
+        sx += G[1, 0, i] * X[0, i + o1]
+        sy += G[1, 1, i] * X[1, i + o1]
+        st += G[1, 2, i] * X[2, i + o1]
+        sx += G[2, 0, i] * X[0, i + o2]
+        sy += G[2, 1, i] * X[1, i + o2]
+        st += G[2, 2, i] * X[2, i + o2]
+        if m == 5:
+            sx += G[3, 0, i] * X[0, i + o3]
+            sy += G[3, 1, i] * X[1, i + o3]
+            st += G[3, 2, i] * X[2, i + o3]
+            sx += G[4, 0, i] * X[0, i + o4]
+            sy += G[4, 1, i] * X[1, i + o4]
+            st += G[4, 2, i] * X[2, i + o4]
+        SB[row, k] = sx
+        SB[row + 1, k] = sy
+        SB[row + 2, k] = st
 
 
 @njit_inline
@@ -515,7 +452,7 @@ def law_update_rows(
     (36) with the model (10) or (29), and RK4 stage ``stage``'s update, strip by strip (:data:`STRIP`
     robots, the buffer ``SB`` (13, STRIP)): :func:`_sums_csr` or, for a run of stencil rows
     (:mod:`vsform.engine.stencil`; run r is robots seg[r]..seg[r+1]-1 of kind ``kind[r]``),
-    :func:`_sums_stencil3` / :func:`_sums_stencil5`; then :func:`_law_strip` and :func:`_update_strip`.
+    :func:`_sums_stencil` (of the errors, and dynamic of the rates); then :func:`_law_strip` and :func:`_update_strip`.
 
     Same operations as :func:`coupled`, :func:`kinematic_law` / :func:`dynamic_law` and the stage update
     of :func:`rk4_block` (and of the numpy path), in the same order for every robot, whatever the runs
@@ -532,21 +469,21 @@ def law_update_rows(
         kr = kind[r]
         while x < y:
             z = min(x + STRIP, y)
+            if kr == ROWS_STENCIL3:
+                _sums_stencil(x, z, 3, o3, G3, E, SB, 0)
+                if dynamic:
+                    _sums_stencil(x, z, 3, o3, G3, R, SB, 3)
+            elif kr == ROWS_STENCIL5:
+                _sums_stencil(x, z, 5, o5, G5, E, SB, 0)
+                if dynamic:
+                    _sums_stencil(x, z, 5, o5, G5, R, SB, 3)
+            elif dynamic:
+                _sums_csr(x, z, True, indptr, indices, C, E, R, SB)
+            else:
+                _sums_csr(x, z, False, indptr, indices, C, E, R, SB)
             if dynamic:
-                if kr == ROWS_STENCIL3:
-                    _sums_stencil3(x, z, True, o3, G3, E, R, SB)
-                elif kr == ROWS_STENCIL5:
-                    _sums_stencil5(x, z, True, o5, G5, E, R, SB)
-                else:
-                    _sums_csr(x, z, True, indptr, indices, C, E, R, SB)
                 _law_strip(x, z, True, src, E, DES, TRIG, dyn, mass, inertia, SB)
             else:
-                if kr == ROWS_STENCIL3:
-                    _sums_stencil3(x, z, False, o3, G3, E, R, SB)
-                elif kr == ROWS_STENCIL5:
-                    _sums_stencil5(x, z, False, o5, G5, E, R, SB)
-                else:
-                    _sums_csr(x, z, False, indptr, indices, C, E, R, SB)
                 _law_strip(x, z, False, src, E, DES, TRIG, dyn, mass, inertia, SB)
             _update_strip(x, z, stage, hold, k_state, h, SB, Z0, ZS, ACC, HELD)
             x = z
